@@ -1,0 +1,4 @@
+defaults:
+  - base_config
+  - env: indoor
+  - _self_

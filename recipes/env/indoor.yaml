@@ -1,0 +1,1 @@
+# default env group: see sea_torchrl.config.EnvConfig for every field
