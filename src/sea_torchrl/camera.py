@@ -1,9 +1,10 @@
 """Pinhole camera model shared by the renderer and the map projection.
 
-Frames: the camera looks along the agent's heading. A pixel ``(r, c)`` has its centre at ``(c + 0.5, r + 0.5)``;
-its ray in the camera frame is ``(forward, left, up) = (1, (cx - c - 0.5) / fx, (cy - r - 0.5) / fy)``.
-A depth image stores, per pixel, the *forward* distance in metres (z-depth, Habitat's convention), 0 where
-nothing was hit within ``max_depth``.
+Frames: the camera looks along the agent's heading. A pixel ``(r, c)`` has its centre at
+``(c + 0.5, r + 0.5)``; its ray in the camera frame is
+``(forward, left, up) = (1, (cx - c - 0.5) / fx, (cy - r - 0.5) / fy)``. A depth image stores, per pixel,
+the *forward* distance in metres (z-depth, Habitat's convention), 0 where nothing was hit within
+``max_depth``.
 
 Examples:
     >>> cam = Camera()
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 import torch
 
 
-@dataclass(frozen=True)
+@dataclass
 class Camera:
     """Egocentric RGB-D camera (defaults: SemExp's 79 degree HFOV, 128x128, 0.88 m high, 5 m range).
 
@@ -39,6 +40,8 @@ class Camera:
     image_width: int = 128
     image_height: int = 128
     max_depth: float = 5.0
+
+    # Not frozen: hydra uses this dataclass as a structured-config node, and frozen nodes refuse overrides.
 
     def __post_init__(self) -> None:
         if not 0.0 < self.hfov_deg < 180.0:

@@ -70,13 +70,47 @@ VOID, WALL, FLOOR, DOOR, CEILING = (CLASS_INDEX[n] for n in ("void", "wall", "fl
 #: ``door`` is floor-level. Wall-mounted classes (picture, window, mirror, towel, ...) are drawn as bands on a
 #: wall face, so their entry is the band's top, not a column height. Walls get their height per scene.
 CLASS_HEIGHT: dict[str, float] = {
-    "void": 0.0, "wall": 2.7, "floor": 0.0, "chair": 0.9, "door": 0.0, "table": 0.75, "picture": 1.7,
-    "cabinet": 0.9, "cushion": 0.6, "window": 2.1, "sofa": 0.85, "bed": 0.6, "curtain": 2.3,
-    "chest_of_drawers": 1.0, "plant": 1.0, "sink": 0.9, "stairs": 1.0, "ceiling": 2.7, "toilet": 0.45,
-    "stool": 0.65, "towel": 1.5, "mirror": 1.9, "tv_monitor": 1.2, "shower": 2.0, "column": 2.7,
-    "bathtub": 0.55, "counter": 0.92, "fireplace": 1.1, "lighting": 1.6, "beam": 2.7, "railing": 1.0,
-    "shelving": 1.8, "blinds": 2.1, "gym_equipment": 1.2, "seating": 0.8, "board_panel": 1.2,
-    "furniture": 1.0, "appliances": 1.6, "clothes": 1.2, "objects": 0.5, "misc": 0.5,
+    "void": 0.0,
+    "wall": 2.7,
+    "floor": 0.0,
+    "chair": 0.9,
+    "door": 0.0,
+    "table": 0.75,
+    "picture": 1.7,
+    "cabinet": 0.9,
+    "cushion": 0.6,
+    "window": 2.1,
+    "sofa": 0.85,
+    "bed": 0.6,
+    "curtain": 2.3,
+    "chest_of_drawers": 1.0,
+    "plant": 1.0,
+    "sink": 0.9,
+    "stairs": 1.0,
+    "ceiling": 2.7,
+    "toilet": 0.45,
+    "stool": 0.65,
+    "towel": 1.5,
+    "mirror": 1.9,
+    "tv_monitor": 1.2,
+    "shower": 2.0,
+    "column": 2.7,
+    "bathtub": 0.55,
+    "counter": 0.92,
+    "fireplace": 1.1,
+    "lighting": 1.6,
+    "beam": 2.7,
+    "railing": 1.0,
+    "shelving": 1.8,
+    "blinds": 2.1,
+    "gym_equipment": 1.2,
+    "seating": 0.8,
+    "board_panel": 1.2,
+    "furniture": 1.0,
+    "appliances": 1.6,
+    "clothes": 1.2,
+    "objects": 0.5,
+    "misc": 0.5,
 }
 HEIGHTS: np.ndarray = np.array([CLASS_HEIGHT[n] for n in CLASS_NAMES], dtype=np.float32)
 """(41,) float32, metres: :data:`CLASS_HEIGHT` indexed by class."""
@@ -113,5 +147,7 @@ def colorize(labels: np.ndarray) -> np.ndarray:
     """
     labels = np.asarray(labels)
     if labels.size and (labels.min() < 0 or labels.max() >= NUM_CLASSES):
-        raise ValueError(f"class indices must lie in [0, {NUM_CLASSES}); got range [{labels.min()}, {labels.max()}]")
+        raise ValueError(
+            f"class indices must lie in [0, {NUM_CLASSES}); got range [{labels.min()}, {labels.max()}]"
+        )
     return PALETTE[labels]

@@ -1,9 +1,10 @@
 """`Scene`: one 2.5-D indoor world, and `SceneTensors`: a padded batch of scenes on a torch device.
 
-A scene is a top-down grid (see :mod:`sea_torchrl.geometry` for the ``row, col`` <-> ``x, y`` convention) where
-every cell has one class and one height: the 2.5-D world of the simulator. Walls may carry a *decoration band*
-(a picture, window, mirror, towel...) visible on their faces between two heights; the cell's ground-truth
-class stays that of the top-most surface (the wall), as a top-down semantic map (SMNet's convention) sees it.
+A scene is a top-down grid (see :mod:`sea_torchrl.geometry` for the ``row, col`` <-> ``x, y``
+convention) where every cell has one class and one height: the 2.5-D world of the simulator. Walls may
+carry a *decoration band* (a picture, window, mirror, towel...) visible on their faces between two heights;
+the cell's ground-truth class stays that of the top-most surface (the wall), as a top-down semantic map
+(SMNet's convention) sees it.
 
 Examples:
     >>> import numpy as np
@@ -27,7 +28,14 @@ from sea_torchrl.categories import FLOOR, NUM_CLASSES, VOID, WALL
 
 #: Room types the generator knows; a loaded floor plan may use any of them or "room".
 ROOM_TYPES: tuple[str, ...] = (
-    "bedroom", "bathroom", "kitchen", "living_room", "dining_room", "office", "hallway", "room",
+    "bedroom",
+    "bathroom",
+    "kitchen",
+    "living_room",
+    "dining_room",
+    "office",
+    "hallway",
+    "room",
 )
 
 #: Habitat's default agent radius, metres.
@@ -126,17 +134,26 @@ class Scene:
     def __post_init__(self) -> None:
         sem = self.semantic
         if not isinstance(sem, np.ndarray) or sem.ndim != 2 or sem.dtype != np.uint8:
-            raise TypeError(f"semantic must be a (H, W) uint8 array; got {getattr(sem, 'dtype', type(sem))} "
-                            f"{getattr(sem, 'shape', '')}")
+            raise TypeError(
+                f"semantic must be a (H, W) uint8 array; got {getattr(sem, 'dtype', type(sem))} "
+                f"{getattr(sem, 'shape', '')}"
+            )
         if sem.size and sem.max() >= NUM_CLASSES:
             raise ValueError(f"semantic holds class {sem.max()}; classes lie in [0, {NUM_CLASSES})")
-        checks = {"height": np.float32, "decor_bottom": np.float32, "decor_top": np.float32,
-                  "decor_class": np.uint8, "navigable": np.bool_}
+        checks = {
+            "height": np.float32,
+            "decor_bottom": np.float32,
+            "decor_top": np.float32,
+            "decor_class": np.uint8,
+            "navigable": np.bool_,
+        }
         for name, dtype in checks.items():
             arr = getattr(self, name)
             if not isinstance(arr, np.ndarray) or arr.shape != sem.shape or arr.dtype != dtype:
-                raise TypeError(f"{name} must be a {sem.shape} {np.dtype(dtype).name} array; got "
-                                f"{getattr(arr, 'dtype', type(arr))} {getattr(arr, 'shape', '')}")
+                raise TypeError(
+                    f"{name} must be a {sem.shape} {np.dtype(dtype).name} array; got "
+                    f"{getattr(arr, 'dtype', type(arr))} {getattr(arr, 'shape', '')}"
+                )
         if not np.isfinite(self.height).all() or (self.height < 0).any():
             raise ValueError("height must be finite and >= 0 metres everywhere")
         if not self.resolution > 0:
@@ -167,11 +184,18 @@ class Scene:
             wall_height = float(walls.max()) if walls.size else 2.5
         zeros = np.zeros(semantic.shape, np.float32)
         return cls(
-            semantic=semantic, height=height, resolution=float(resolution), rooms=tuple(rooms),
-            wall_height=float(wall_height), decor_class=np.zeros_like(semantic), decor_bottom=zeros,
+            semantic=semantic,
+            height=height,
+            resolution=float(resolution),
+            rooms=tuple(rooms),
+            wall_height=float(wall_height),
+            decor_class=np.zeros_like(semantic),
+            decor_bottom=zeros,
             decor_top=zeros.copy(),
             navigable=navigable_mask(semantic, height, resolution, agent_radius, step_height),
-            agent_radius=agent_radius, step_height=step_height, name=name,
+            agent_radius=agent_radius,
+            step_height=step_height,
+            name=name,
         )
 
     @property
@@ -220,7 +244,9 @@ class SceneTensors:
     resolution: float
 
     @classmethod
-    def stack(cls, scenes: list[Scene] | tuple[Scene, ...], device: torch.device | str = "cpu") -> SceneTensors:
+    def stack(
+        cls, scenes: list[Scene] | tuple[Scene, ...], device: torch.device | str = "cpu"
+    ) -> SceneTensors:
         if not scenes:
             raise ValueError("need at least one scene")
         res = {s.resolution for s in scenes}
@@ -258,9 +284,19 @@ class SceneTensors:
 
     def to(self, device: torch.device | str) -> SceneTensors:
         return SceneTensors(
-            **{k: getattr(self, k).to(device) for k in (
-                "semantic", "height", "decor_class", "decor_bottom", "decor_top", "navigable", "wall_height",
-                "size")},
+            **{
+                k: getattr(self, k).to(device)
+                for k in (
+                    "semantic",
+                    "height",
+                    "decor_class",
+                    "decor_bottom",
+                    "decor_top",
+                    "navigable",
+                    "wall_height",
+                    "size",
+                )
+            },
             resolution=self.resolution,
         )
 

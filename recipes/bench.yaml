@@ -1,0 +1,10 @@
+# python -m sea_torchrl.bench suite=<sim|render|mapping|planner> [sizes=[1,16,64,256]] [steps=60] [device=cuda]
+defaults:
+  - bench_schema
+  - env: indoor
+  - _self_
+
+hydra:
+  output_subdir: null
+  run:
+    dir: .

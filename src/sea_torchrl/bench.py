@@ -1,0 +1,64 @@
+"""``python -m sea_torchrl.bench suite=<name>``: speed and memory, always as ratios against a baseline run in
+the same process (or the same command), never as timed tests.
+
+Suites: ``sim`` (batched simulator vs SerialEnv), ``render`` (ray caster vs a naive one), ``mapping``
+(projection and fusion vs naive fusion), ``planner`` (torch FMM vs a scikit-fmm loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
+
+from sea_torchrl.config import RunConfig, check, to_config
+
+SUITES = ("sim", "render", "mapping", "planner")
+
+
+@dataclass
+class BenchConfig(RunConfig):
+    """``python -m sea_torchrl.bench``: which suite and how long."""
+
+    suite: str = "sim"  # one of SUITES
+    sizes: list[int] = field(default_factory=lambda: [1, 16, 64, 256])  # batch sizes N to sweep (suite=sim)
+    steps: int = 60  # timed steps per configuration (suite=sim)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(self.suite in SUITES, f"suite must be one of {SUITES}; got {self.suite!r}")
+        check(all(n >= 1 for n in self.sizes), f"sizes must all be >= 1; got {list(self.sizes)}")
+        check(self.steps >= 2, f"steps must be >= 2; got {self.steps}")
+
+
+ConfigStore.instance().store(name="bench_schema", node=BenchConfig)
+
+
+def run(cfg: BenchConfig) -> str:
+    """The suite's markdown report."""
+    if cfg.suite == "sim":
+        from sea_torchrl.benchmarks import sim
+
+        return sim.run(cfg, sizes=tuple(cfg.sizes), steps=cfg.steps)
+    if cfg.suite == "render":
+        from sea_torchrl.benchmarks import render
+
+        return render.run(cfg.device)
+    if cfg.suite == "mapping":
+        from sea_torchrl.benchmarks import mapping_core
+
+        return mapping_core.run(cfg.device)
+    from sea_torchrl.benchmarks import fmm
+
+    return fmm.run(cfg.device)
+
+
+@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="bench", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    print(run(to_config(cfg)))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,132 @@
+"""Structured configs: the one declaration of every hyperparameter, validated before any work starts.
+
+Hydra composes ``recipes/*.yaml`` over these dataclasses; :func:`to_config` turns the composed tree into
+checked objects and names the offending key when a value is out of range.
+
+Examples:
+    >>> from omegaconf import OmegaConf
+    >>> cfg = OmegaConf.structured(RunConfig)
+    >>> cfg.env.num_envs = 0
+    >>> to_config(cfg)
+    Traceback (most recent call last):
+    ...
+    ValueError: bad config value at 'env': num_envs must be an int >= 1; got 0
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, is_dataclass
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from sea_torchrl.camera import Camera
+from sea_torchrl.mapping.projection import HeightBands
+from sea_torchrl.sim.scenes import SPLIT_SEEDS, HouseSpec
+from sea_torchrl.sim.segmentation import SegmentationNoise
+
+DEVICES = ("cpu", "cuda")
+
+
+def check(ok: bool, message: str) -> None:
+    """Raise ``ValueError(message)`` unless ``ok``: the single form of config checks."""
+    if not ok:
+        raise ValueError(message)
+
+
+@dataclass
+class EnvConfig:
+    """The simulator: houses, camera, noise, motion."""
+
+    num_envs: int = 4  # N, envs stepped as one batch
+    split: str = "train"  # scene split: train, val or test (disjoint seed ranges)
+    num_scenes: int = 8  # size of the scene pool drawn from the split (scenes 0..num_scenes-1)
+    scene_order: str = "random"  # random: seeded draw per reset; cycle: a fixed walk through the pool
+    scene_cache: str = ""  # directory caching generated scenes as .npz ("" = no cache)
+    max_steps: int = 500  # episode length in low-level steps (paper: 500)
+    forward_step: float = 0.25  # metres per MoveForward (Habitat default)
+    turn_angle_deg: float = 30.0  # degrees per TurnLeft / TurnRight (Habitat default)
+    camera: Camera = field(default_factory=Camera)
+    house: HouseSpec = field(default_factory=HouseSpec)
+    noise: SegmentationNoise = field(default_factory=SegmentationNoise)
+
+    def __post_init__(self) -> None:
+        check(
+            isinstance(self.num_envs, int) and self.num_envs >= 1,
+            f"num_envs must be an int >= 1; got {self.num_envs}",
+        )
+        check(self.split in SPLIT_SEEDS, f"split must be one of {tuple(SPLIT_SEEDS)}; got {self.split!r}")
+        check(
+            1 <= self.num_scenes <= len(SPLIT_SEEDS.get(self.split, ())),
+            f"num_scenes must lie in [1, size of split {self.split!r}]; got {self.num_scenes}",
+        )
+        check(
+            self.scene_order in ("random", "cycle"),
+            f"scene_order must be 'random' or 'cycle'; got {self.scene_order!r}",
+        )
+        check(self.max_steps >= 1, f"max_steps must be >= 1; got {self.max_steps}")
+        check(self.forward_step > 0, f"forward_step must be > 0 metres; got {self.forward_step}")
+        check(
+            0 < self.turn_angle_deg < 180, f"turn_angle_deg must lie in (0, 180); got {self.turn_angle_deg}"
+        )
+
+
+@dataclass
+class MappingConfig:
+    """Semantic mapping: full and local map sizes and the height bands (cells are the houses' resolution)."""
+
+    map_size: int = 1280  # F, full map cells per side (paper: 1280 cells x 0.0375 m = 48 m)
+    local_size: int = 128  # M, local map cells per side around the agent (paper: 128 = 4.8 m)
+    bands: HeightBands = field(default_factory=HeightBands)
+
+    def __post_init__(self) -> None:
+        check(
+            isinstance(self.local_size, int) and 1 <= self.local_size <= self.map_size,
+            f"need 1 <= local_size <= map_size; got local_size={self.local_size}, map_size={self.map_size}",
+        )
+
+
+@dataclass
+class RunConfig:
+    """Root of every entry point's config: shared by train, evaluate, bench and viz."""
+
+    seed: int = 0  # one seed, one result: scenes, starts, noise, networks
+    device: str = "cpu"  # cpu or cuda (cuda:K also accepted)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+
+    def __post_init__(self) -> None:
+        check(
+            self.device.split(":")[0] in DEVICES, f"device must be 'cpu' or 'cuda[:K]'; got {self.device!r}"
+        )
+        check(self.seed >= 0, f"seed must be >= 0; got {self.seed}")
+
+
+ConfigStore.instance().store(name="run_schema", node=RunConfig)
+
+
+def _check_tree(node: DictConfig, path: str) -> None:
+    """Build every dataclass node bottom-up so that an error names the deepest offending key."""
+    for key in node:
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and OmegaConf.get_type(child) is not dict:
+            _check_tree(child, f"{path}.{key}" if path else str(key))
+    try:
+        OmegaConf.to_object(node)
+    except ValueError as err:
+        if str(err).startswith("bad config value"):
+            raise
+        raise ValueError(f"bad config value at '{path or 'root'}': {err}") from None
+
+
+def to_config(cfg: DictConfig | Any) -> Any:
+    """Check a composed config and return it as dataclass objects.
+
+    Raises:
+        ValueError: naming the key path, the value and what is allowed.
+    """
+    if is_dataclass(cfg) and not isinstance(cfg, type):
+        return cfg
+    _check_tree(cfg, "")
+    return OmegaConf.to_object(cfg)

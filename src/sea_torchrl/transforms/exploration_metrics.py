@@ -1,0 +1,139 @@
+"""`ExplorationMetrics`: the paper's coverage metrics of every env's maps, written into each transition."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Compose, EnvBase, Transform, TransformedEnv
+
+from sea_torchrl.mapping.metrics import (
+    accurate_semantic_coverage,
+    area_of,
+    coverage_area,
+    coverage_deltas,
+    ground_truth_in_map_frame,
+)
+from sea_torchrl.transforms.masks import reset_envs
+from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+
+
+def find_transform(container: EnvBase | Transform | None, cls: type[Transform]) -> Transform | None:
+    """The first transform of type ``cls`` in a TransformedEnv or Compose, searching nested Composes."""
+    if isinstance(container, TransformedEnv):
+        container = container.transform
+    if isinstance(container, cls):
+        return container
+    if isinstance(container, Compose):
+        for t in container.transforms:
+            found = find_transform(t, cls)
+            if found is not None:
+                return found
+    return None
+
+
+class ExplorationMetrics(Transform):
+    """Coverage (CovP) and accurate semantic coverage (ASCP) of the full projected map, per env, in m^2.
+
+    Card:
+
+    - in keys: none; it reads the :class:`SemanticMapping` of the same env (its full map M_proj and origin)
+      and the base env's ground truth (``scenes``, ``scene_idx``).
+    - out keys: ``covp`` (N, 1) float32 m^2, area of known cells of M_proj; ``ascp`` (N, 1) float32 m^2,
+      area of cells whose label equals the ground-truth class (void excluded). The completion issue adds
+      ``covc`` and ``ascc`` from the completed map with the same functions.
+    - runs: every step it sees and at reset; place it after :class:`SemanticMapping`.
+    - state: the ground truth of each env in its map frame, (N, F, F) uint8, rebuilt for reset envs; the
+      running areas (N,) float64 m^2, counted exactly over the full map at reset and then updated from the
+      cells each step's fusion wrote (:func:`~sea_torchrl.mapping.metrics.coverage_deltas`), so a step costs
+      what the frame touched, not the megabytes of a full map.
+
+    Examples:
+        >>> from torchrl.envs import Compose, TransformedEnv
+        >>> from sea_torchrl.camera import Camera
+        >>> from sea_torchrl.sim.env import IndoorExplorationEnv
+        >>> from sea_torchrl.sim.scenes import load_split
+        >>> scenes = load_split("train", 1)
+        >>> env = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=2), Compose(
+        ...     SemanticMapping(Camera(), scenes[0].resolution), ExplorationMetrics()))
+        >>> td = env.rollout(3)
+        >>> bool((td["next", "ascp"] <= td["next", "covp"]).all())
+        True
+    """
+
+    def __init__(self) -> None:
+        super().__init__(in_keys=[], out_keys=["covp", "ascp"])
+        self.ground_truth: torch.Tensor | None = None
+        self.areas: torch.Tensor | None = None  # (N, 2) float64 m^2: CovP, ASCP
+        self._scratch: torch.Tensor | None = None
+
+    def clone(self) -> ExplorationMetrics:
+        copy = super().clone()
+        copy.ground_truth, copy.areas, copy._scratch = None, None, None
+        return copy
+
+    def _mapping(self) -> SemanticMapping:
+        mapping = find_transform(self.container, SemanticMapping)
+        if mapping is None or mapping.state is None:
+            raise RuntimeError(
+                "ExplorationMetrics needs a SemanticMapping before it in the same TransformedEnv"
+            )
+        return mapping
+
+    def _write(self, out: TensorDictBase) -> TensorDictBase:
+        out.set("covp", self.areas[:, :1].to(torch.float32))
+        out.set("ascp", self.areas[:, 1:].to(torch.float32))
+        return out
+
+    def recount(self, envs: torch.Tensor) -> None:
+        """Exact areas of ``envs`` from their full maps (what the running areas must always equal)."""
+        mapping = self._mapping()
+        labels, res = mapping.state.labels[envs], mapping.resolution
+        self.areas[envs, 0] = coverage_area(labels, res).double()
+        self.areas[envs, 1] = accurate_semantic_coverage(labels, self.ground_truth[envs], res).double()
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        mapping = self._mapping()
+        base = self.container.base_env
+        n, f = tensordict_reset.batch_size[0], mapping.map_size
+        device = mapping.state.labels.device
+        if self.ground_truth is None or self.ground_truth.shape[0] != n:
+            self.ground_truth = torch.zeros(n, f, f, dtype=torch.uint8, device=device)
+            self.areas = torch.zeros(n, 2, dtype=torch.float64, device=device)
+            envs = torch.arange(n, device=device)
+        else:
+            envs = reset_envs(tensordict, n, device)
+        if len(envs):
+            scenes = base.scenes
+            idx = base.scene_idx[envs]
+            self.ground_truth[envs] = ground_truth_in_map_frame(
+                scenes.semantic[idx],
+                mapping.state.origin[envs],
+                mapping.resolution,
+                f,
+                sizes=scenes.size[idx],
+            )
+            self.recount(envs)
+        return self._write(tensordict_reset)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        mapping = self._mapping()
+        frame, fused = mapping.last_update
+        if self._scratch is None or self._scratch.numel() < frame.corner.shape[0] * frame.size**2:
+            self._scratch = torch.empty(
+                frame.corner.shape[0] * frame.size**2, dtype=torch.int32, device=fused.target.device
+            )
+        known, correct = coverage_deltas(fused, self.ground_truth, frame.corner, frame.size, self._scratch)
+        res = mapping.resolution
+        self.areas[:, 0] += area_of(known, res).double()
+        self.areas[:, 1] += area_of(correct, res).double()
+        return self._write(next_tensordict)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError("ExplorationMetrics reads env state: use it inside a TransformedEnv, not on data")
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape, device = observation_spec.shape, observation_spec.device
+        for key in self.out_keys:
+            observation_spec[key] = Unbounded(shape=(*shape, 1), dtype=torch.float32, device=device)
+        return observation_spec

@@ -1,0 +1,220 @@
+"""`SemanticMapping`: the full projected map M_proj of every env, and the local crops the policy sees."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Binary, Bounded, Composite
+from torchrl.envs import Transform
+
+from sea_torchrl.camera import Camera
+from sea_torchrl.categories import NUM_CLASSES
+from sea_torchrl.geometry import world_to_cell
+from sea_torchrl.mapping.projection import (
+    FrameProjection,
+    FusedCells,
+    HeightBands,
+    crop_at,
+    fuse_window,
+    project_frame,
+)
+from sea_torchrl.transforms.masks import reset_envs
+
+
+@dataclass
+class MapState:
+    """Per-env map buffers, allocated once at full size and mutated in place.
+
+    Attributes:
+        labels: (N, F, F) uint8, M_proj: the class of each cell, 0 = unknown.
+        obstacle: (N, F, F) bool, seen as an obstacle (planning).
+        explored: (N, F, F) bool, seen at all (planning).
+        visited: (N, F, F) bool, cells the agent stood on.
+        origin: (N, 2) float32, world ``x, y`` metres of map cell (0, 0)'s corner; a whole number of cells, so
+            scene grids (corner at world 0, 0) and the map align cell for cell.
+    """
+
+    labels: torch.Tensor
+    obstacle: torch.Tensor
+    explored: torch.Tensor
+    visited: torch.Tensor
+    origin: torch.Tensor
+
+    @classmethod
+    def empty(cls, n: int, size: int, device: torch.device) -> MapState:
+        grid = (n, size, size)
+        return cls(
+            labels=torch.zeros(grid, dtype=torch.uint8, device=device),
+            obstacle=torch.zeros(grid, dtype=torch.bool, device=device),
+            explored=torch.zeros(grid, dtype=torch.bool, device=device),
+            visited=torch.zeros(grid, dtype=torch.bool, device=device),
+            origin=torch.zeros(n, 2, device=device),
+        )
+
+    def clear(self, envs: torch.Tensor) -> None:
+        for grid in (self.labels, self.obstacle, self.explored, self.visited):
+            grid.index_fill_(0, envs, 0)
+
+
+class SemanticMapping(Transform):
+    """Projects every frame into a full semantic map per env and emits agent-centred local crops.
+
+    Card:
+
+    - in keys: ``depth`` (N, 1, h, w) float32 metres, ``semantic`` (N, h, w) uint8, ``pose`` (N, 3) float32.
+    - out keys: ``m_proj`` (N, M, M) uint8 local crop of M_proj (allocentric, 0 = unknown); ``m_obstacle`` and
+      ``m_explored`` (N, M, M) bool local crops of the planning masks; ``agent_cell`` (N, 2) int64, the
+      agent's ``row, col`` on the full map; ``agent_local_cell`` (N, 2) int64, on the local crop.
+    - runs: at every low-level step and at reset (written by :meth:`_reset`: TorchRL does not call ``_call``
+      at reset). Place it on the low-level env, before any goal-period transform.
+    - state: :class:`MapState` buffers of ``N x F x F`` (``F = map_size``), allocated at the first reset and
+      mutated in place; a reset clears only the envs of ``"_reset"``; :meth:`clone` starts with no state.
+
+    The full map is centred on each episode's start (SemExp's convention): ``map_size`` cells of
+    ``resolution`` metres (paper: 1280 x 0.0375 m = 48 m). The local crop is ``local_size`` cells
+    (paper: 128) around the agent, shifted inward at the full map's border as in SemExp, so
+    ``agent_local_cell`` is the crop centre except near the border. New observations overwrite older labels
+    (:func:`~sea_torchrl.mapping.projection.fuse_window`).
+
+    Args:
+        camera: the camera that made the frames (intrinsics, mount height, range).
+        resolution: metres per map cell.
+        map_size: F, cells per side of the full map.
+        local_size: M, cells per side of the local crop, <= F.
+        bands: the height bands sorting points into floor, obstacle and dropped.
+
+    Examples:
+        >>> from torchrl.envs import TransformedEnv
+        >>> from sea_torchrl.sim.env import IndoorExplorationEnv
+        >>> from sea_torchrl.sim.scenes import load_split
+        >>> scenes = load_split("train", 1)
+        >>> env = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=2),
+        ...                      SemanticMapping(Camera(), scenes[0].resolution))
+        >>> td = env.rollout(3)
+        >>> td["next", "m_proj"].shape, td["next", "m_proj"].dtype
+        (torch.Size([2, 3, 128, 128]), torch.uint8)
+    """
+
+    def __init__(
+        self,
+        camera: Camera,
+        resolution: float,
+        map_size: int = 1280,
+        local_size: int = 128,
+        bands: HeightBands | None = None,
+    ) -> None:
+        if (
+            not isinstance(map_size, int)
+            or not isinstance(local_size, int)
+            or not 1 <= local_size <= map_size
+        ):
+            raise ValueError(
+                f"need ints 1 <= local_size <= map_size; got local_size={local_size!r}, map_size={map_size!r}"
+            )
+        if not resolution > 0:
+            raise ValueError(f"resolution must be > 0 metres per cell; got {resolution!r}")
+        super().__init__(
+            in_keys=["depth", "semantic", "pose"],
+            out_keys=["m_proj", "m_obstacle", "m_explored", "agent_cell", "agent_local_cell"],
+        )
+        self.camera = camera
+        self.resolution = float(resolution)
+        self.map_size = map_size
+        self.local_size = local_size
+        self.bands = bands if bands is not None else HeightBands(obstacle_high=camera.mount_height)
+        self.state: MapState | None = None
+        #: The last step's fusion of all envs (frame and written cells), for incremental metrics.
+        self.last_update: tuple[FrameProjection, FusedCells] | None = None
+
+    def clone(self) -> SemanticMapping:
+        copy = super().clone()
+        copy.state, copy.last_update = None, None  # a clone maps its own env: no shared buffers
+        return copy
+
+    # -------------------------------------------------------------------------------------------- helpers
+    def agent_cells(self, pose: torch.Tensor, envs: torch.Tensor | slice = slice(None)) -> torch.Tensor:
+        """(N, 2) int64 full-map ``row, col`` of each agent (of ``envs``)."""
+        return world_to_cell(pose[:, :2] - self.state.origin[envs], self.resolution)
+
+    def _integrate(self, obs: TensorDictBase, envs: torch.Tensor | slice) -> None:
+        """Project the frames of ``envs`` and fuse them into their maps."""
+        s = self.state
+        pose = obs.get("pose")
+        frame = project_frame(
+            obs.get("depth"),
+            obs.get("semantic"),
+            pose,
+            self.camera,
+            self.resolution,
+            s.origin[envs],
+            self.bands,
+        )
+        if isinstance(envs, slice):
+            self.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame))
+        else:
+            # Fusion works on contiguous maps: gather the reset envs' maps, fuse, scatter back.
+            labels, obstacle, explored = s.labels[envs], s.obstacle[envs], s.explored[envs]
+            fuse_window(labels, obstacle, explored, frame)
+            s.labels[envs], s.obstacle[envs], s.explored[envs] = labels, obstacle, explored
+        cell = self.agent_cells(pose, envs).clamp(0, self.map_size - 1)
+        visited = s.visited[envs] if not isinstance(envs, slice) else s.visited
+        visited[torch.arange(len(cell), device=cell.device), cell[:, 0], cell[:, 1]] = True
+        if not isinstance(envs, slice):
+            s.visited[envs] = visited
+
+    def _write_outputs(self, out: TensorDictBase) -> TensorDictBase:
+        s = self.state
+        cell = self.agent_cells(out.get("pose"))
+        half = self.local_size // 2
+        corner = (cell - half).clamp(0, self.map_size - self.local_size)
+        size = (self.local_size, self.local_size)
+        out.set("m_proj", crop_at(s.labels, corner, size))
+        out.set("m_obstacle", crop_at(s.obstacle, corner, size))
+        out.set("m_explored", crop_at(s.explored, corner, size))
+        out.set("agent_cell", cell)
+        out.set("agent_local_cell", cell - corner)
+        return out
+
+    # ------------------------------------------------------------------------------------------ TorchRL
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        n = tensordict_reset.batch_size[0]
+        device = tensordict_reset.device or tensordict_reset.get("pose").device
+        if self.state is None or self.state.labels.shape[0] != n:
+            self.state = MapState.empty(n, self.map_size, device)
+            envs = torch.arange(n, device=device)
+        else:
+            envs = reset_envs(tensordict, n, device)
+        if len(envs):
+            self.state.clear(envs)
+            pose = tensordict_reset.get("pose")[envs]
+            # Centre the map on the start, snapped to whole cells so that map and scene grids align.
+            start = torch.floor(pose[:, :2] / self.resolution) - self.map_size // 2
+            self.state.origin[envs] = start * self.resolution
+            self._integrate(tensordict_reset[envs], envs)
+        return self._write_outputs(tensordict_reset)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        self._integrate(next_tensordict, slice(None))
+        return self._write_outputs(next_tensordict)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError("SemanticMapping keeps per-env state: use it inside a TransformedEnv, not on data")
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape = observation_spec.shape
+        device = observation_spec.device
+        m, f = self.local_size, self.map_size
+        observation_spec["m_proj"] = Bounded(
+            0, NUM_CLASSES - 1, shape=(*shape, m, m), dtype=torch.uint8, device=device
+        )
+        observation_spec["m_obstacle"] = Binary(n=m, shape=(*shape, m, m), dtype=torch.bool, device=device)
+        observation_spec["m_explored"] = Binary(n=m, shape=(*shape, m, m), dtype=torch.bool, device=device)
+        observation_spec["agent_cell"] = Bounded(
+            -f, 2 * f, shape=(*shape, 2), dtype=torch.int64, device=device
+        )
+        observation_spec["agent_local_cell"] = Bounded(
+            0, m - 1, shape=(*shape, 2), dtype=torch.int64, device=device
+        )
+        return observation_spec

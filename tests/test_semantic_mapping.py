@@ -1,0 +1,147 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+
+from sea_torchrl.camera import Camera
+from sea_torchrl.categories import CEILING, CLASS_INDEX, FLOOR, WALL
+from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
+from sea_torchrl.envs import make_env
+from sea_torchrl.sim.env import IndoorExplorationEnv
+from sea_torchrl.sim.segmentation import SegmentationNoise
+from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics
+from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+from tests.conftest import ascii_scene
+
+SMALL_MAP = 256
+TABLE = CLASS_INDEX["table"]
+
+
+def _mapped(scenes, n, start=None, noise=None, map_size=SMALL_MAP):
+    env = IndoorExplorationEnv(scenes, num_envs=n, noise=noise or SegmentationNoise.exact(), start_pose=start)
+    mapping = SemanticMapping(Camera(), scenes[0].resolution, map_size=map_size, local_size=64)
+    return TransformedEnv(env, Compose(mapping, ExplorationMetrics())), mapping
+
+
+def _cells_of(mapping, xs, y):
+    """Full-map (row, col) of world points (x, y) for env 0."""
+    origin = mapping.state.origin[0]
+    return [
+        (
+            int(math.floor((y - origin[1]) / mapping.resolution + 1e-4)),
+            int(math.floor((x - origin[0]) / mapping.resolution + 1e-4)),
+        )
+        for x in xs
+    ]
+
+
+@pytest.fixture
+def corridor():
+    """A 4.0 m x 1.6 m room; a table 0.6 m wide from x = 2.0 m to 2.6 m on the south half."""
+    rows = ["#" * 42] + ["#" + "." * 40 + "#"] * 16 + ["#" * 42]
+    rows = [list(r) for r in rows]
+    for r in range(9, 16):  # south half in ASCII (first line = north)
+        for c in range(20, 26):
+            rows[r][c] = "T"
+    return ascii_scene("\n".join("".join(r) for r in rows))
+
+
+def test_wall_ahead_lands_on_its_cells_and_floor_between(corridor):
+    # Agent at (1.0, 1.4) facing +x along the north half: nothing between it and the east wall at x = 4.1 m.
+    env, mapping = _mapped([corridor], 1, start=torch.tensor([1.0, 1.4, 0.0]))
+    env.reset()
+    labels = mapping.state.labels[0]
+    ((r, c_face),) = _cells_of(mapping, [4.1], 1.4)
+    assert labels[r, c_face] == WALL or labels[r, c_face - 1] == WALL  # the face, within one cell
+    # The nearest floor the camera sees is 1.07 m ahead; beyond ~3.5 m image rows sample the floor more
+    # sparsely than one per 0.1 m cell, so check the floor from 1.1 m to 2.5 m ahead.
+    floor_cols = [c for (_, c) in _cells_of(mapping, np.arange(2.15, 3.5, 0.1), 1.4)]
+    assert all(labels[r, c] == FLOOR for c in floor_cols)
+    assert not (labels == CEILING).any()  # the ceiling is above the obstacle band: it never lands
+
+
+def test_table_seen_from_the_side_is_labelled_table(corridor):
+    # Facing +x along the south half from x = 0.3 m: the table's west face is at x = 2.0 m, 1.7 m ahead, and
+    # the floor is visible from 1.07 m ahead.
+    env, mapping = _mapped([corridor], 1, start=torch.tensor([0.3, 0.5, 0.0]))
+    env.reset()
+    labels = mapping.state.labels[0]
+    ((r, c),) = _cells_of(mapping, [2.05], 0.5)
+    assert labels[r, c] == TABLE
+    between = [cc for (_, cc) in _cells_of(mapping, np.arange(1.45, 1.95, 0.1), 0.5)]
+    assert all(labels[r, cc] == FLOOR for cc in between)
+    assert not mapping.state.obstacle[0, r, between].any() and mapping.state.obstacle[0, r, c]
+
+
+def test_exact_observations_label_what_the_ground_truth_says(corridor):
+    env, mapping = _mapped([corridor], 2)
+    td = env.rollout(20)
+    known = mapping.state.labels > 0
+    gt = env.transform[1].ground_truth
+    agree = (mapping.state.labels == gt) & known
+    assert agree.sum() / known.sum() > 0.95
+    assert torch.allclose(td["next", "ascp"][:, -1, 0], agree.sum((1, 2)).float() * 0.01)
+
+
+@pytest.mark.parametrize("n", [1, 8])
+def test_check_env_specs_on_make_env(n):
+    cfg = RunConfig(env=EnvConfig(num_envs=n, num_scenes=2), mapping=MappingConfig(map_size=SMALL_MAP * 2))
+    check_env_specs(make_env(cfg), seed=0)
+
+
+def test_partial_reset_clears_only_masked_envs(two_rooms):
+    env, mapping = _mapped([two_rooms], 3)
+    td = env.reset()
+    for _ in range(4):
+        td = env.step(td.set("action", torch.tensor([1, 1, 1])))["next"]
+    before = mapping.state.labels.clone()
+    mask = torch.tensor([False, True, False])
+    env.reset(td.clone().set("_reset", mask[:, None]))
+    assert torch.equal(mapping.state.labels[~mask], before[~mask])
+    assert not mapping.state.visited[1].sum() > 1  # only the new start cell is visited
+    assert mapping.state.labels[1].sum() > 0  # the reset frame is mapped
+
+
+def test_clone_into_another_env_shares_no_map_state(two_rooms):
+    env, mapping = _mapped([two_rooms], 2)
+    other = TransformedEnv(
+        IndoorExplorationEnv([two_rooms], num_envs=2, seed=1, noise=SegmentationNoise.exact()),
+        env.transform.clone(),
+    )
+    env.rollout(3)
+    snapshot = mapping.state.labels.clone()
+    other.rollout(5)
+    other_mapping = other.transform[0]
+    assert other_mapping.state is not mapping.state
+    assert torch.equal(mapping.state.labels, snapshot)
+
+
+def test_transitions_carry_kilobytes_of_map():
+    cfg = RunConfig(env=EnvConfig(num_envs=2, num_scenes=1))
+    td = make_env(cfg).rollout(2)
+    maps = td["next"].select("m_proj", "m_obstacle", "m_explored")
+    per_env_step = sum(v.numel() * v.element_size() for v in maps.values()) / 4
+    assert per_env_step <= 3 * 128 * 128  # uint8/bool crops: 48 KiB, never the 1280^2 full map
+
+
+def test_bad_sizes_are_refused():
+    with pytest.raises(ValueError, match="local_size"):
+        SemanticMapping(Camera(), 0.05, map_size=64, local_size=128)
+
+
+@pytest.mark.parametrize("map_size", [SMALL_MAP, 96])
+def test_running_metrics_equal_an_exact_recount(two_rooms, map_size):
+    # map_size=96 (3.6 m) makes frame windows cross the map border, where fused cells are listed twice.
+    env, mapping = _mapped([two_rooms], 3, noise=SegmentationNoise(), map_size=map_size)
+    metrics = env.transform[1]
+    td = env.reset()
+    actions = torch.randint(3, (25, 3), generator=torch.Generator().manual_seed(0))
+    for a in actions:
+        td = env.step(td.set("action", a))["next"]
+    running = metrics.areas.clone()
+    metrics.recount(torch.arange(3))
+    assert torch.allclose(running, metrics.areas, atol=1e-9)
+    assert torch.equal(td["covp"][:, 0], running[:, 0].float()) and (running[:, 0] > 0).all()
