@@ -74,7 +74,7 @@ class IndoorExplorationGym(gym.Env):
 
     Examples:
         >>> import gymnasium, sea_torchrl
-        >>> env = gymnasium.make(ENV_ID, config=EnvConfig(num_scenes=1))
+        >>> env = gymnasium.make(sea_torchrl.ENV_ID, config=EnvConfig(num_scenes=1))
         >>> obs, info = env.reset(seed=0)
         >>> sorted(obs), obs["semantic"].shape
         (['collision', 'depth', 'pose', 'semantic'], (128, 128))
@@ -126,7 +126,7 @@ class IndoorExplorationVectorGym(VectorEnv):
 
     Examples:
         >>> import gymnasium, sea_torchrl
-        >>> envs = gymnasium.make_vec(ENV_ID, num_envs=3, config=EnvConfig(num_scenes=1))
+        >>> envs = gymnasium.make_vec(sea_torchrl.ENV_ID, num_envs=3, config=EnvConfig(num_scenes=1))
         >>> obs, info = envs.reset(seed=0)
         >>> obs["depth"].shape
         (3, 1, 128, 128)
