@@ -2,7 +2,8 @@
 the same process (or the same command), never as timed tests.
 
 Suites: ``sim`` (batched simulator vs SerialEnv), ``render`` (ray caster vs a naive one), ``mapping``
-(projection and fusion vs naive fusion), ``planner`` (torch FMM vs a scikit-fmm loop).
+(projection and fusion vs naive versions, and sim + mapping vs sim alone), ``planner`` (torch FMM vs a
+scikit-fmm loop).
 """
 
 from __future__ import annotations
@@ -47,9 +48,9 @@ def run(cfg: BenchConfig) -> str:
 
         return render.run(cfg.device)
     if cfg.suite == "mapping":
-        from sea_torchrl.benchmarks import mapping_core
+        from sea_torchrl.benchmarks import mapping_core, sim
 
-        return mapping_core.run(cfg.device)
+        return mapping_core.run(cfg.device) + "\n\n" + sim.run_mapping(cfg, steps=cfg.steps)
     from sea_torchrl.benchmarks import fmm
 
     return fmm.run(cfg.device)

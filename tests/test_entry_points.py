@@ -1,0 +1,51 @@
+"""Smoke tests of the command-line entry points with tiny overrides (the real runs are long)."""
+
+import subprocess
+import sys
+
+import cv2
+import pytest
+
+from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
+
+
+def _run(module, *overrides, cwd):
+    out = subprocess.run([sys.executable, "-m", module, *overrides, "hydra.run.dir=."], cwd=cwd,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout
+
+
+def test_viz_scene_writes_a_floor_plan(tmp_path):
+    _run("sea_torchrl.viz", "what=scene", "seed=1", "count=2", f"out_dir={tmp_path}", cwd=tmp_path)
+    img = cv2.imread(str(tmp_path / "scene_1.png"))
+    assert img is not None and img.shape[0] > 100 and img.shape[1] > 200
+
+
+def test_viz_episode_writes_a_video_and_a_map(tmp_path):
+    _run("sea_torchrl.viz", "what=episode", "seed=2", "steps=6", f"out_dir={tmp_path}", cwd=tmp_path)
+    video = cv2.VideoCapture(str(tmp_path / "episode_2.mp4"))
+    assert video.get(cv2.CAP_PROP_FRAME_COUNT) == 6
+    assert cv2.imread(str(tmp_path / "map_2.png")) is not None
+
+
+def test_bad_override_is_refused_before_work(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "sea_torchrl.viz", "what=movie", "hydra.run.dir=."],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0 and "what must be one of" in out.stderr
+
+
+def test_bench_sim_suite_prints_ratios():
+    from sea_torchrl.benchmarks import sim
+
+    cfg = RunConfig(env=EnvConfig(num_scenes=1))
+    table = sim.run(cfg, sizes=(2,), steps=3, serial_sizes=(2,))
+    assert "batched / serial" in table and table.strip().splitlines()[-1].endswith("x |")
+
+
+@pytest.mark.slow
+def test_bench_mapping_pipeline_table():
+    from sea_torchrl.benchmarks import sim
+
+    cfg = RunConfig(env=EnvConfig(num_scenes=1), mapping=MappingConfig(map_size=512))
+    assert "mapping adds" in sim.run_mapping(cfg, sizes=(2,), steps=3)
