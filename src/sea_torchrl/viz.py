@@ -251,7 +251,6 @@ class BouncePolicy:
 
 def _episode_frame(td, mapping, ground_truth: np.ndarray, box, trajectory, max_depth: float) -> np.ndarray:
     view = frame_image(td["depth"][0, 0].cpu().numpy(), td["semantic"][0].cpu().numpy(), max_depth)
-    view = cv2.resize(view, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
     agent = np.array([*trajectory[-1], float(td["pose"][0, 2])])
     proj = map_image(mapping.state.labels[0].cpu().numpy(), box, trajectory, agent)
     gt = map_image(ground_truth, box, trajectory, agent)
