@@ -218,6 +218,18 @@ def test_batch_equals_each_env_alone_and_blocks_do_not_matter():
         assert torch.equal(depth[i], alone_depth[0]) and torch.equal(label[i], alone_label[0])
 
 
+def test_smaller_batches_reuse_the_buffers_of_larger_ones():
+    semantic, height = box_room(100, wall_col=70)
+    semantic[40:50, 40:50], height[40:50, 40:50] = CABINET, 0.9
+    batch = SceneTensors.stack([Scene.from_grids(semantic, height, RES, wall_height=WALL_H)])
+    pose = torch.tensor([[1.0, 2.5, 0.1], [1.5, 1.0, 0.9], [0.6, 4.0, -0.7], [2.0, 2.0, 3.0]])
+    idx = torch.zeros(4, dtype=torch.int64)
+    caster = RayCaster(CAM, RES, block_envs=3)
+    depth, label = caster(batch, idx, pose)
+    part_depth, part_label = caster(batch, idx[1:3], pose[1:3])  # a partial reset renders a subset
+    assert torch.equal(part_depth, depth[1:3]) and torch.equal(part_label, label[1:3])
+
+
 def test_agrees_with_a_brute_force_marcher():
     rng = np.random.default_rng(0)
     semantic, height = box_room(120)

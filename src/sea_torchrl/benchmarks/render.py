@@ -104,7 +104,7 @@ def _scenes_and_poses(num_scenes: int, n: int, seed: int) -> tuple[list[Scene], 
     return scenes, torch.tensor(scene_idx), torch.tensor(poses, dtype=torch.float32)
 
 
-def _seconds(fn, device: torch.device, min_time: float = 0.5, rounds: int = 5) -> float:
+def _seconds(fn, device: torch.device, min_time: float = 1.4, rounds: int = 7) -> float:
     """Best mean seconds per call of ``fn`` over ``rounds`` rounds of at least ``min_time`` / ``rounds``."""
     fn()
     if device.type == "cuda":

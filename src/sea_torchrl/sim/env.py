@@ -183,7 +183,9 @@ class IndoorExplorationEnv(EnvBase):
         """Render and corrupt the views of ``envs`` (an index tensor; all when None)."""
         idx = slice(None) if envs is None else envs
         depth, semantic = self._caster(self.scenes, self.scene_idx[idx], self.pose[idx])
-        return corrupt_observation(depth, semantic, self.noise, self._noise_rng)
+        return corrupt_observation(
+            depth, semantic, self.noise, self._noise_rng, max_depth=self.camera.max_depth
+        )
 
     def _draw_episodes(self, envs: torch.Tensor) -> None:
         """New scene and start pose for the envs indexed by ``envs``."""

@@ -194,7 +194,7 @@ class RayCaster:
         self._tables: dict[torch.device, _Tables] = {}
         self._tables_for(torch.device(device))
         self._grids: _Grids | None = None
-        self._work: dict[tuple[int, torch.device], dict[str, torch.Tensor]] = {}
+        self._work: dict[torch.device, dict[str, torch.Tensor]] = {}
 
     # ------------------------------------------------------------------------------------ tables, grids
     def _make_tables(
@@ -276,15 +276,17 @@ class RayCaster:
         return self._grids
 
     def _buffers(self, n: int, device: torch.device) -> dict[str, torch.Tensor]:
-        """Work buffers for a block of ``n`` envs, allocated once per ``(n, device)``."""
-        key = (n, device)
-        if key not in self._work:
+        """Work buffers for a block of ``n`` envs: views of the first ``n`` envs of buffers allocated for
+        the largest block seen on ``device`` (a smaller block, such as a partial reset, reuses them)."""
+        held = self._work.get(device)
+        if held is None or len(held["cell"]) < n:
             k1, h, w = self.num_samples + 1, self.camera.image_height, self.camera.image_width
             low = int((self._base.up < 0).sum())
             f32, i32, i64 = (
                 {"dtype": dt, "device": device} for dt in (torch.float32, torch.int32, torch.int64))
-            self._work[key] = {
-                "pos": torch.empty(2, n, k1, w, **f32),  # grid rows and columns, then thresholds and faces
+            held = self._work[device] = {
+                "row": torch.empty(n, k1, w, **f32),  # grid rows, then thresholds, then face distances
+                "col": torch.empty(n, k1, w, **f32),  # grid columns, then flat cell indices
                 "cell": torch.empty(n, k1, w, **i32),
                 "sample": torch.empty(n, k1, w, **f32),
                 "thresh": torch.empty(n, k1 - 1, w, **i64),
@@ -301,7 +303,7 @@ class RayCaster:
                 "payload": torch.arange(k1 - 1, dtype=self._hit_dtype, device=device)[None, :, None]
                 .expand(n, k1 - 1, w).reshape(n, -1),
             }
-        return self._work[key]
+        return {name: t[:n] for name, t in held.items()}
 
     # -------------------------------------------------------------------------------------------- call
     def __call__(
@@ -388,7 +390,7 @@ class RayCaster:
     ) -> None:
         """Every ray sample's cell (``buf['cell']``) and packed height and code (``buf['sample']``)."""
         hp, wp = grids.shape
-        row, col = buf["pos"][0], buf["pos"][1]
+        row, col = buf["row"], buf["col"]
         phi = pose[:, 2:3] + tables.column_angle  # (n, w) world angle of each column's ray
         # Grid cells (shifted by the one-cell border); anything outside a scene clamps onto its empty
         # border. Index arithmetic runs in float32, exact below 2**24 cells per scene (checked in
@@ -413,7 +415,7 @@ class RayCaster:
         rel = buf["sample"][:, :k_max]
         # Sample k covers the rows r >= q_k = ceil(cy - 0.5 - fy rel_k / (cos(alpha) d_k)), clamped to
         # [0, h], computed as floor(cy + 0.5 - ...) (the two differ only on exact integers).
-        q = buf["pos"][0, :, :k_max]
+        q = buf["row"][:, :k_max]
         torch.addcmul(tables.row_shift, rel, tables.row_gain, out=q)
         q.clamp_(0.0, float(h)).trunc_()
         # Bin q_k * w + c of the env's (h+1, w) bins, exact in float32; one scatter per env row.
@@ -445,7 +447,7 @@ class RayCaster:
         rel = buf["sample"]
         # A ray enters sample k through its near face when k is higher than k-1 (by more than the packing's
         # rounding); otherwise it can only come down onto k's top: face distance 0, the top term wins.
-        front = buf["pos"][0]
+        front = buf["row"]
         face = torch.sub(rel[:, 1:k_max], rel[:, : k_max - 1], out=front[:, 1:k_max])
         face.gt_(HEIGHT_TOLERANCE).mul_(tables.front[:, 1:])
         front[:, 0] = tables.front[:, 0]
