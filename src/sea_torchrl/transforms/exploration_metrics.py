@@ -18,6 +18,10 @@ from sea_torchrl.transforms.masks import reset_envs
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
 
+#: Envs handled together when a reset rebuilds ground truths and recounts maps (bounds its peak memory).
+RESET_CHUNK = 4
+
+
 def find_transform(container: EnvBase | Transform | None, cls: type[Transform]) -> Transform | None:
     """The first transform of type ``cls`` in a TransformedEnv or Compose, searching nested Composes."""
     if isinstance(container, TransformedEnv):
@@ -103,17 +107,19 @@ class ExplorationMetrics(Transform):
             envs = torch.arange(n, device=device)
         else:
             envs = reset_envs(tensordict, n, device)
-        if len(envs):
+        # A few envs at a time: placing a ground truth and recounting a map make full-map temporaries (the
+        # gather indices alone are 8 bytes per cell), which for 64 envs at once would be gigabytes.
+        for chunk in envs.split(RESET_CHUNK):
             scenes = base.scenes
-            idx = base.scene_idx[envs]
-            self.ground_truth[envs] = ground_truth_in_map_frame(
+            idx = base.scene_idx[chunk]
+            self.ground_truth[chunk] = ground_truth_in_map_frame(
                 scenes.semantic[idx],
-                mapping.state.origin[envs],
+                mapping.state.origin[chunk],
                 mapping.resolution,
                 f,
                 sizes=scenes.size[idx],
             )
-            self.recount(envs)
+            self.recount(chunk)
         return self._write(tensordict_reset)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:

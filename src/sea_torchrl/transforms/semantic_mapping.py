@@ -192,7 +192,10 @@ class SemanticMapping(Transform):
             # Centre the map on the start, snapped to whole cells so that map and scene grids align.
             start = torch.floor(pose[:, :2] / self.resolution) - self.map_size // 2
             self.state.origin[envs] = start * self.resolution
-            self._integrate(tensordict_reset[envs], envs)
+            if len(envs) == n:  # all envs: fuse in place, no gather of the full maps
+                self._integrate(tensordict_reset, slice(None))
+            else:
+                self._integrate(tensordict_reset[envs], envs)
         return self._write_outputs(tensordict_reset)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
