@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
@@ -14,8 +16,24 @@ from sea_torchrl.mapping.metrics import (
     coverage_deltas,
     ground_truth_in_map_frame,
 )
+from sea_torchrl.transforms.env_state import EnvState
 from sea_torchrl.transforms.masks import reset_envs
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+
+
+@dataclass
+class MetricsState:
+    """Buffers of one env's :class:`ExplorationMetrics`.
+
+    Attributes:
+        ground_truth: (N, F, F) uint8, each env's ground truth in its map frame.
+        areas: (N, 2) float64 m^2, running CovP and ASCP.
+        scratch: (N * S * S,) int32 work buffer of :func:`coverage_deltas`.
+    """
+
+    ground_truth: torch.Tensor
+    areas: torch.Tensor
+    scratch: torch.Tensor | None = None
 
 
 #: Envs handled together when a reset rebuilds ground truths and recounts maps (bounds its peak memory).
@@ -67,14 +85,21 @@ class ExplorationMetrics(Transform):
 
     def __init__(self) -> None:
         super().__init__(in_keys=[], out_keys=["covp", "ascp"])
-        self.ground_truth: torch.Tensor | None = None
-        self.areas: torch.Tensor | None = None  # (N, 2) float64 m^2: CovP, ASCP
-        self._scratch: torch.Tensor | None = None
+        self._env_state = EnvState()
 
-    def clone(self) -> ExplorationMetrics:
-        copy = super().clone()
-        copy.ground_truth, copy.areas, copy._scratch = None, None, None
-        return copy
+    @property
+    def _state(self) -> MetricsState | None:
+        return self._env_state.get(self)
+
+    @property
+    def ground_truth(self) -> torch.Tensor | None:
+        """(N, F, F) uint8 ground truth of each env in its map frame (None before the first reset)."""
+        return None if self._state is None else self._state.ground_truth
+
+    @property
+    def areas(self) -> torch.Tensor | None:
+        """(N, 2) float64 m^2, the running CovP and ASCP."""
+        return None if self._state is None else self._state.areas
 
     def _mapping(self) -> SemanticMapping:
         mapping = find_transform(self.container, SemanticMapping)
@@ -101,9 +126,14 @@ class ExplorationMetrics(Transform):
         base = self.container.base_env
         n, f = tensordict_reset.batch_size[0], mapping.map_size
         device = mapping.state.labels.device
-        if self.ground_truth is None or self.ground_truth.shape[0] != n:
-            self.ground_truth = torch.zeros(n, f, f, dtype=torch.uint8, device=device)
-            self.areas = torch.zeros(n, 2, dtype=torch.float64, device=device)
+        if self._state is None or self._state.ground_truth.shape[0] != n:
+            self._env_state.set(
+                self,
+                MetricsState(
+                    ground_truth=torch.zeros(n, f, f, dtype=torch.uint8, device=device),
+                    areas=torch.zeros(n, 2, dtype=torch.float64, device=device),
+                ),
+            )
             envs = torch.arange(n, device=device)
         else:
             envs = reset_envs(tensordict, n, device)
@@ -124,12 +154,13 @@ class ExplorationMetrics(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         mapping = self._mapping()
-        frame, fused = mapping.last_update
-        if self._scratch is None or self._scratch.numel() < frame.corner.shape[0] * frame.size**2:
-            self._scratch = torch.empty(
+        state = self._state
+        frame, fused = mapping.state.last_update
+        if state.scratch is None or state.scratch.numel() < frame.corner.shape[0] * frame.size**2:
+            state.scratch = torch.empty(
                 frame.corner.shape[0] * frame.size**2, dtype=torch.int32, device=fused.target.device
             )
-        known, correct = coverage_deltas(fused, self.ground_truth, frame.corner, frame.size, self._scratch)
+        known, correct = coverage_deltas(fused, state.ground_truth, frame.corner, frame.size, state.scratch)
         res = mapping.resolution
         self.areas[:, 0] += area_of(known, res).double()
         self.areas[:, 1] += area_of(correct, res).double()

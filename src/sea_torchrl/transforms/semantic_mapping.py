@@ -20,6 +20,7 @@ from sea_torchrl.mapping.projection import (
     fuse_window,
     project_frame,
 )
+from sea_torchrl.transforms.env_state import EnvState
 from sea_torchrl.transforms.masks import reset_envs
 
 
@@ -41,6 +42,8 @@ class MapState:
     explored: torch.Tensor
     visited: torch.Tensor
     origin: torch.Tensor
+    #: The last step's fusion of all envs (frame and written cells), for incremental metrics.
+    last_update: tuple[FrameProjection, FusedCells] | None = None
 
     @classmethod
     def empty(cls, n: int, size: int, device: torch.device) -> MapState:
@@ -70,7 +73,9 @@ class SemanticMapping(Transform):
     - runs: at every low-level step and at reset (written by :meth:`_reset`: TorchRL does not call ``_call``
       at reset). Place it on the low-level env, before any goal-period transform.
     - state: :class:`MapState` buffers of ``N x F x F`` (``F = map_size``), allocated at the first reset and
-      mutated in place; a reset clears only the envs of ``"_reset"``; :meth:`clone` starts with no state.
+      mutated in place, one per base env (:class:`~sea_torchrl.transforms.env_state.EnvState`): TorchRL's
+      clones within an env share it, a clone in another env gets its own; a reset clears only the envs of
+      ``"_reset"``.
 
     The full map is centred on each episode's start (SemExp's convention): ``map_size`` cells of
     ``resolution`` metres (paper: 1280 x 0.0375 m = 48 m). The local crop is ``local_size`` cells
@@ -124,14 +129,12 @@ class SemanticMapping(Transform):
         self.map_size = map_size
         self.local_size = local_size
         self.bands = bands if bands is not None else HeightBands(obstacle_high=camera.mount_height)
-        self.state: MapState | None = None
-        #: The last step's fusion of all envs (frame and written cells), for incremental metrics.
-        self.last_update: tuple[FrameProjection, FusedCells] | None = None
+        self._env_state = EnvState()
 
-    def clone(self) -> SemanticMapping:
-        copy = super().clone()
-        copy.state, copy.last_update = None, None  # a clone maps its own env: no shared buffers
-        return copy
+    @property
+    def state(self) -> MapState | None:
+        """The maps of the env this transform sits in (shared with TorchRL's clones of it in that env)."""
+        return self._env_state.get(self)
 
     # -------------------------------------------------------------------------------------------- helpers
     def agent_cells(self, pose: torch.Tensor, envs: torch.Tensor | slice = slice(None)) -> torch.Tensor:
@@ -152,7 +155,7 @@ class SemanticMapping(Transform):
             self.bands,
         )
         if isinstance(envs, slice):
-            self.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame))
+            s.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame))
         else:
             # Fusion works on contiguous maps: gather the reset envs' maps, fuse, scatter back.
             labels, obstacle, explored = s.labels[envs], s.obstacle[envs], s.explored[envs]
@@ -182,7 +185,7 @@ class SemanticMapping(Transform):
         n = tensordict_reset.batch_size[0]
         device = tensordict_reset.device or tensordict_reset.get("pose").device
         if self.state is None or self.state.labels.shape[0] != n:
-            self.state = MapState.empty(n, self.map_size, device)
+            self._env_state.set(self, MapState.empty(n, self.map_size, device))
             envs = torch.arange(n, device=device)
         else:
             envs = reset_envs(tensordict, n, device)

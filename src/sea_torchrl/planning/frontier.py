@@ -1,0 +1,410 @@
+"""Heuristic explorers: policies that write a long-term ``goal`` from the local maps, without learning.
+
+All three read the local crops that ``SemanticMapping`` writes and return ``goal`` (N, 2) float32 in
+[-1, 1]^2 in the controller's convention (:func:`~sea_torchrl.planning.controller.goal_to_cell`):
+
+- :class:`RandomGoal`: uniform over the local map (the paper's random baseline).
+- :class:`NearestFrontier`: Yamauchi (1997): go to the closest frontier cell, an explored free cell next to an
+  unknown one, closest along a path (a geodesic distance from the agent, by
+  :func:`~sea_torchrl.planning.fmm.fmm_distance`), not in a straight line.
+- :class:`UtilityFrontier`: frontier clusters (frontier cells grouped on a coarse grid) scored by the unknown
+  area within sensor range of the cluster over the path cost to it: the information-gain-over-cost utility
+  that TARE and ARiADNE refine.
+
+Each falls back to a random goal where its map has no reachable frontier. The functional core
+(:func:`frontier_mask`, :func:`geodesic_from`, :func:`disk_counts`, :func:`nearest_frontier_cell`,
+:func:`utility_frontier_cell`) works on anyone's (N, M, M) maps.
+
+Examples:
+    >>> import torch
+    >>> explored = torch.zeros(1, 5, 5, dtype=torch.bool); explored[0, :, :3] = True
+    >>> frontier_mask(explored, torch.zeros_like(explored))[0].int()
+    tensor([[0, 0, 1, 0, 0],
+            [0, 0, 1, 0, 0],
+            [0, 0, 1, 0, 0],
+            [0, 0, 1, 0, 0],
+            [0, 0, 1, 0, 0]], dtype=torch.int32)
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from sea_torchrl.planning.controller import AGENT_RADIUS_M, cell_to_goal
+from sea_torchrl.planning.dilate import dilate_disk
+from sea_torchrl.planning.fmm import fmm_distance
+
+#: Frontier cells closer than this to the agent (geodesic, metres) are skipped while farther ones exist: the
+#: cells beside and behind a fresh agent are unknown, and a goal there only makes it turn on the spot.
+MIN_FRONTIER_DISTANCE_M = 0.5
+#: Sensor range for the utility, metres: the depth camera's range (paper: 5 m).
+SENSOR_RANGE_M = 5.0
+#: Side of the coarse grid cells that group frontier cells into clusters, metres.
+CLUSTER_SIZE_M = 1.0
+#: Path costs below this count as this, metres, so that a cluster beside the agent does not win on a
+#: vanishing cost alone.
+COST_FLOOR_M = 1.0
+
+
+# ------------------------------------------------------------------------------------------ functional core
+def frontier_mask(explored: torch.Tensor, obstacle: torch.Tensor) -> torch.Tensor:
+    """Frontier cells (Yamauchi): explored, not obstacle, with an unexplored 4-neighbour on the map.
+
+    Args:
+        explored: (N, H, W) bool, cells seen.
+        obstacle: (N, H, W) bool, cells seen as obstacles.
+
+    Returns:
+        (N, H, W) bool. Cells beyond the map border do not count as unknown.
+
+    Examples:
+        >>> explored = torch.tensor([[[True, True, False]]])
+        >>> frontier_mask(explored, torch.tensor([[[False, True, False]]]))   # the obstacle is not a frontier
+        tensor([[[False, False, False]]])
+    """
+    for name, t in (("explored", explored), ("obstacle", obstacle)):
+        if t.dtype != torch.bool or t.ndim != 3:
+            raise TypeError(f"{name} must be (N, H, W) bool, got {t.dtype} {tuple(t.shape)}")
+    unknown = ~explored
+    near = torch.zeros_like(unknown)
+    near[:, 1:, :] |= unknown[:, :-1, :]
+    near[:, :-1, :] |= unknown[:, 1:, :]
+    near[:, :, 1:] |= unknown[:, :, :-1]
+    near[:, :, :-1] |= unknown[:, :, 1:]
+    return explored & ~obstacle & near
+
+
+def geodesic_from(cell: torch.Tensor, free: torch.Tensor, obstacle: torch.Tensor,
+                  escape_radius: float) -> torch.Tensor:
+    """Geodesic distance, in cells, from each map's ``cell`` through its ``free`` cells.
+
+    Raw-free cells (not ``obstacle``) within ``escape_radius`` of ``cell`` count as free too, so that an agent
+    standing inside the inflation of an obstacle still reaches the free space around it.
+
+    Args:
+        cell: (N, 2) int64 ``(row, col)`` sources.
+        free: (N, H, W) bool, traversible cells (e.g. not an inflated obstacle).
+        obstacle: (N, H, W) bool, raw obstacles.
+        escape_radius: cells.
+
+    Returns:
+        (N, H, W) float32 distances in cells, ``inf`` where unreachable.
+
+    Examples:
+        >>> free = torch.ones(1, 3, 3, dtype=torch.bool); free[0, 1, :2] = False
+        >>> geodesic_from(torch.tensor([[0, 0]]), free, ~free, 0.0)[0, 2, 0]    # around the wall
+        tensor(6.)
+    """
+    n, h, w = free.shape
+    dev = free.device
+    dr = torch.arange(h, device=dev)[None, :, None] - cell[:, 0, None, None]
+    dc = torch.arange(w, device=dev)[None, None, :] - cell[:, 1, None, None]
+    d2 = dr * dr + dc * dc
+    source = d2 == 0
+    traversible = free | ((d2 <= escape_radius * escape_radius) & ~obstacle)
+    return fmm_distance(traversible, source)
+
+
+def disk_counts(mask: torch.Tensor, cells: torch.Tensor, radius: int) -> torch.Tensor:
+    """How many set cells of each map lie within ``radius`` cells of each of its query cells.
+
+    Row prefix sums, read at the ends of each row of the disk: ``2 radius + 1`` gathers per query.
+
+    Args:
+        mask: (N, H, W) bool.
+        cells: (N, K, 2) int64 ``(row, col)`` query cells (may lie off the map).
+        radius: cells, an int >= 0.
+
+    Returns:
+        (N, K) int64 counts (cells off the map count 0).
+
+    Examples:
+        >>> mask = torch.ones(1, 5, 5, dtype=torch.bool)
+        >>> disk_counts(mask, torch.tensor([[[2, 2], [0, 0]]]), 1).tolist()
+        [[5, 3]]
+    """
+    n, h, w = mask.shape
+    dev = mask.device
+    prefix = torch.zeros(n, h, w + 1, dtype=torch.int32, device=dev)
+    prefix[..., 1:] = mask.cumsum(-1, dtype=torch.int32)
+    dy = torch.arange(-radius, radius + 1, device=dev)
+    half = torch.sqrt((radius * radius - dy * dy).to(torch.float32)).floor().long()  # (R,)
+    rows = cells[..., :1] + dy  # (N, K, R)
+    lo = (cells[..., 1:] - half).clamp(0, w)
+    hi = (cells[..., 1:] + half + 1).clamp(0, w)
+    valid = (rows >= 0) & (rows < h)
+    base = (torch.arange(n, device=dev)[:, None, None] * h + rows.clamp(0, h - 1)) * (w + 1)
+    flat = prefix.reshape(-1)
+    total = torch.where(valid, flat[base + hi] - flat[base + lo], 0)
+    return total.sum(-1)
+
+
+def _first_frontier(distance: torch.Tensor, frontier: torch.Tensor,
+                    min_cells: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per map, the reachable frontier cell of lowest ``distance``, preferring those at ``>= min_cells``.
+
+    Returns ``(row, col)`` (N, 2) int64 and found (N,) bool."""
+    n, h, w = distance.shape
+    reach = frontier & torch.isfinite(distance)
+    far = reach & (distance >= min_cells)
+    use_far = far.flatten(1).any(1)
+    cand = torch.where(use_far[:, None, None], far, reach)
+    flat = torch.where(cand, distance, math.inf).flatten(1).argmin(1)
+    found = cand.flatten(1).any(1)
+    return torch.stack((flat // w, flat % w), -1), found
+
+
+def nearest_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_cell: torch.Tensor, *,
+                          dilation: int = 0, min_cells: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Yamauchi's goal: the frontier cell geodesically closest to the agent.
+
+    Paths avoid obstacles inflated by ``dilation`` and may cross unknown cells, as the controller's do
+    (optimistic planning): the floor around and behind a fresh agent is unseen, so known free space alone
+    would often not connect the agent to anything.
+
+    Args:
+        explored: (N, H, W) bool, cells seen.
+        obstacle: (N, H, W) bool, cells seen as obstacles.
+        agent_cell: (N, 2) int64 ``(row, col)`` of the agents on these maps.
+        dilation: cells by which obstacles are inflated for the path (the agent's radius).
+        min_cells: frontier cells closer than this (cells, geodesic) are used only when no other is reachable.
+
+    Returns:
+        cell (N, 2) int64 ``(row, col)`` and found (N,) bool (False: no reachable frontier, cell 0, 0).
+
+    Examples:
+        >>> explored = torch.zeros(1, 5, 7, dtype=torch.bool); explored[0, :, 1:6] = True
+        >>> obstacle = torch.zeros_like(explored); obstacle[0, :4, 2] = True    # a wall west of the agent
+        >>> nearest_frontier_cell(explored, obstacle, torch.tensor([[0, 3]]))   # east: going round is longer
+        (tensor([[0, 5]]), tensor([True]))
+    """
+    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0)
+    return _first_frontier(distance, frontier_mask(explored, obstacle), min_cells)
+
+
+def utility_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_cell: torch.Tensor, *,
+                          cluster: int, sensor_radius: int, cost_floor: float, dilation: int = 0,
+                          min_cells: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """The best frontier cluster's nearest cell, by unknown area in sensor range over path cost.
+
+    Frontier cells are grouped by the ``cluster x cluster`` cell blocks of a coarse grid. Each block's
+    viewpoint is its geodesically nearest reachable frontier cell (preferring those at ``>= min_cells``), its
+    cost ``max(distance, cost_floor)`` cells, its utility the number of unknown cells within ``sensor_radius``
+    of the viewpoint; the block with the highest ``utility / cost`` wins.
+
+    Args:
+        explored, obstacle: (N, H, W) bool local maps.
+        agent_cell: (N, 2) int64 ``(row, col)`` of the agents.
+        cluster: block side, cells.
+        sensor_radius: cells.
+        cost_floor: cells.
+        dilation: cells by which obstacles are inflated for the path.
+        min_cells: geodesic distance, cells, under which frontier cells are used only when nothing else is.
+
+    Returns:
+        cell (N, 2) int64 ``(row, col)`` and found (N,) bool.
+
+    Examples:
+        >>> explored = torch.zeros(1, 8, 8, dtype=torch.bool); explored[0, 2:6, 2:6] = True
+        >>> cell, found = utility_frontier_cell(explored, torch.zeros_like(explored), torch.tensor([[3, 3]]),
+        ...                                     cluster=4, sensor_radius=3, cost_floor=1.0)
+        >>> cell, found
+        (tensor([[2, 3]]), tensor([True]))
+    """
+    n, h, w = explored.shape
+    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0)
+    frontier = frontier_mask(explored, obstacle)
+    # Blocks as an extra axis: (N, Gh, Gw, cluster * cluster) after padding the maps to whole blocks.
+    gh, gw = -(-h // cluster), -(-w // cluster)
+    pad = (0, gw * cluster - w, 0, gh * cluster - h)
+    blocks = torch.nn.functional.pad(distance, pad, value=math.inf)
+    front = torch.nn.functional.pad(frontier, pad, value=False)
+
+    def by_block(t: torch.Tensor) -> torch.Tensor:
+        return t.view(n, gh, cluster, gw, cluster).permute(0, 1, 3, 2, 4).reshape(n, gh * gw, -1)
+
+    d, f = by_block(blocks), by_block(front)
+    reach = f & torch.isfinite(d)
+    far = reach & (d >= min_cells)
+    use_far = far.flatten(1).any(1)[:, None, None]
+    cand = torch.where(use_far, far, reach)
+    cost, inner = torch.where(cand, d, math.inf).min(-1)  # (N, B)
+    has = cand.any(-1)
+    block = torch.arange(gh * gw, device=explored.device)
+    rows = (block // gw)[None] * cluster + inner // cluster
+    cols = (block % gw)[None] * cluster + inner % cluster
+    view = torch.stack((rows, cols), -1)  # (N, B, 2)
+    gain = disk_counts(~explored, view, sensor_radius).to(torch.float32)
+    score = torch.where(has, gain / cost.clamp_min(cost_floor), -math.inf)
+    best = score.argmax(1)
+    batch = torch.arange(n, device=explored.device)
+    return view[batch, best], has.any(1)
+
+
+def _random_goals(n: int, generator: torch.Generator, device: torch.device) -> torch.Tensor:
+    """(n, 2) float32 goals uniform in [-1, 1]^2, drawn on the CPU (device-independent), on ``device``."""
+    return (torch.rand(n, 2, generator=generator) * 2.0 - 1.0).to(device)
+
+
+# ------------------------------------------------------------------------------------------------- modules
+class RandomGoal(TensorDictModuleBase):
+    """Uniform random long-term goals on the local map.
+
+    Card: in keys ``agent_local_cell`` (N, 2) int64 (only for the batch and device); out keys ``goal`` (N, 2)
+    float32 uniform in [-1, 1]^2; state: a ``torch.Generator`` seeded by ``seed``.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> td = TensorDict(agent_local_cell=torch.zeros(3, 2, dtype=torch.long), batch_size=[3])
+        >>> goal = RandomGoal(seed=0)(td)["goal"]
+        >>> goal.shape, bool((goal.abs() <= 1).all())
+        (torch.Size([3, 2]), True)
+    """
+
+    def __init__(self, seed: int = 0, *, goal_key: str = "goal") -> None:
+        super().__init__()
+        self.in_keys = ["agent_local_cell"]
+        self.out_keys = [goal_key]
+        self.goal_key = goal_key
+        self.set_seed(seed)
+
+    def set_seed(self, seed: int) -> None:
+        """Restart the goal sequence from ``seed``."""
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        ref = tensordict.get("agent_local_cell")
+        return tensordict.set(self.goal_key, _random_goals(ref.shape[0], self.generator, ref.device))
+
+
+class _FrontierExplorer(TensorDictModuleBase):
+    """Shared shell of the frontier explorers: keys, metre-to-cell conversion, the random fallback."""
+
+    def __init__(self, resolution: float, *, agent_radius: float, min_distance: float, seed: int,
+                 goal_key: str) -> None:
+        if not resolution > 0:
+            raise ValueError(f"resolution must be > 0 metres per cell, got {resolution!r}")
+        for name, value in (("agent_radius", agent_radius), ("min_distance", min_distance)):
+            if not value >= 0:
+                raise ValueError(f"{name} must be >= 0 metres, got {value!r}")
+        super().__init__()
+        self.in_keys = ["m_explored", "m_obstacle", "agent_local_cell"]
+        self.out_keys = [goal_key]
+        self.goal_key = goal_key
+        self.resolution = float(resolution)
+        self.dilation = math.ceil(agent_radius / resolution - 1e-6)
+        self.min_cells = min_distance / resolution
+        self.set_seed(seed)
+
+    def set_seed(self, seed: int) -> None:
+        """Restart the fallback goals' random sequence from ``seed``."""
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
+              agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        explored, obstacle = tensordict.get("m_explored"), tensordict.get("m_obstacle")
+        agent = tensordict.get("agent_local_cell")
+        if explored.shape != obstacle.shape or explored.ndim != 3 or explored.shape[-1] != explored.shape[-2]:
+            raise ValueError(f"m_explored and m_obstacle must be (N, M, M), got {tuple(explored.shape)} and "
+                             f"{tuple(obstacle.shape)}")
+        cell, found = self._cell(explored, obstacle, agent)
+        fallback = _random_goals(cell.shape[0], self.generator, cell.device)
+        goal = torch.where(found[:, None], cell_to_goal(cell, explored.shape[-1]), fallback)
+        return tensordict.set(self.goal_key, goal)
+
+
+class NearestFrontier(_FrontierExplorer):
+    """Yamauchi's frontier explorer: the geodesically nearest frontier cell of the local map.
+
+    Card: in keys ``m_explored``, ``m_obstacle`` (N, M, M) bool, ``agent_local_cell`` (N, 2) int64; out keys
+    ``goal`` (N, 2) float32 in [-1, 1]^2 (the chosen cell's centre); state: the fallback's generator. Paths
+    avoid obstacles inflated by ``agent_radius`` (unknown cells are free); frontier cells closer than
+    ``min_distance`` are used only when no other is reachable; a map with no reachable frontier gets a
+    uniform random goal.
+
+    Args:
+        resolution: metres per map cell.
+        agent_radius: metres, obstacle inflation for the paths.
+        min_distance: metres (geodesic).
+        seed: seed of the random fallback.
+        goal_key: the key written.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> explored = torch.zeros(1, 16, 16, dtype=torch.bool); explored[0, 4:12, 4:12] = True
+        >>> td = TensorDict(m_explored=explored, m_obstacle=torch.zeros_like(explored),
+        ...                 agent_local_cell=torch.tensor([[8, 5]]), batch_size=[1])
+        >>> NearestFrontier(resolution=0.1, agent_radius=0.0, min_distance=0.0)(td)["goal"]   # the west edge
+        tensor([[-0.4375,  0.0625]])
+    """
+
+    def __init__(self, resolution: float, *, agent_radius: float = AGENT_RADIUS_M,
+                 min_distance: float = MIN_FRONTIER_DISTANCE_M, seed: int = 0,
+                 goal_key: str = "goal") -> None:
+        super().__init__(resolution, agent_radius=agent_radius, min_distance=min_distance, seed=seed,
+                         goal_key=goal_key)
+
+    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
+              agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return nearest_frontier_cell(explored, obstacle, agent, dilation=self.dilation,
+                                     min_cells=self.min_cells)
+
+
+class UtilityFrontier(_FrontierExplorer):
+    """Frontier clusters scored by the unknown area in sensor range over the path cost (TARE, ARiADNE).
+
+    Card: as :class:`NearestFrontier` (same keys and fallback). Frontier cells are grouped by the blocks of
+    a ``cluster_size`` grid; each cluster is reached at its nearest frontier cell, and scored by the unknown
+    area of the local map within ``sensor_range`` of that cell (m^2) over the path cost to it (metres, at
+    least ``cost_floor``). The unknown area is counted on the local map only, so it saturates once the sensor
+    disk covers the map.
+
+    Args:
+        resolution: metres per map cell.
+        agent_radius: metres, obstacle inflation for the paths.
+        min_distance: metres (geodesic), as in :class:`NearestFrontier`.
+        sensor_range: metres.
+        cluster_size: metres.
+        cost_floor: metres.
+        seed: seed of the random fallback.
+        goal_key: the key written.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> explored = torch.ones(1, 32, 32, dtype=torch.bool); explored[0, :, 24:] = False   # unknown east
+        >>> explored[0, 15:17, 12:14] = False                                   # and a small pocket nearby
+        >>> td = TensorDict(m_explored=explored, m_obstacle=torch.zeros_like(explored),
+        ...                 agent_local_cell=torch.tensor([[16, 8]]), batch_size=[1])
+        >>> kw = dict(resolution=0.1, agent_radius=0.0, min_distance=0.0)
+        >>> UtilityFrontier(**kw, sensor_range=1.0, cluster_size=0.8)(td)["goal"]   # the large unknown area
+        tensor([[0.4688, 0.0312]])
+        >>> NearestFrontier(**kw)(td)["goal"]                                     # the pocket
+        tensor([[-0.2812,  0.0312]])
+    """
+
+    def __init__(self, resolution: float, *, agent_radius: float = AGENT_RADIUS_M,
+                 min_distance: float = MIN_FRONTIER_DISTANCE_M, sensor_range: float = SENSOR_RANGE_M,
+                 cluster_size: float = CLUSTER_SIZE_M, cost_floor: float = COST_FLOOR_M, seed: int = 0,
+                 goal_key: str = "goal") -> None:
+        super().__init__(resolution, agent_radius=agent_radius, min_distance=min_distance, seed=seed,
+                         goal_key=goal_key)
+        for name, value in (("sensor_range", sensor_range), ("cluster_size", cluster_size),
+                            ("cost_floor", cost_floor)):
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0 metres, got {value!r}")
+        self.sensor_radius = max(1, round(sensor_range / resolution))
+        self.cluster = max(1, round(cluster_size / resolution))
+        self.cost_floor = cost_floor / resolution
+
+    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
+              agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return utility_frontier_cell(explored, obstacle, agent, cluster=self.cluster,
+                                     sensor_radius=self.sensor_radius, cost_floor=self.cost_floor,
+                                     dilation=self.dilation, min_cells=self.min_cells)
