@@ -49,3 +49,9 @@ def test_bench_mapping_pipeline_table():
 
     cfg = RunConfig(env=EnvConfig(num_scenes=1), mapping=MappingConfig(map_size=512))
     assert "mapping adds" in sim.run_mapping(cfg, sizes=(2,), steps=3)
+
+
+def test_calibrate_compares_exact_and_noisy_maps(tmp_path):
+    out = _run("sea_torchrl.calibrate", "episodes=1", "steps=4", cwd=tmp_path)
+    lines = [line for line in out.splitlines() if line.startswith("| exact") or line.startswith("| configured")]
+    assert len(lines) == 2

@@ -25,6 +25,7 @@ from omegaconf import DictConfig
 
 from sea_torchrl.categories import CLASS_NAMES, PALETTE, VOID, colorize
 from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.planning.bounce import BouncePolicy
 from sea_torchrl.sim.scene import Scene
 
 WHATS = ("scene", "frame", "rollout", "episode", "map")
@@ -216,37 +217,6 @@ def scene_box(ground_truth: np.ndarray, margin: int = 8) -> tuple[int, int, int,
         max(0, cols.min() - margin),
         min(f, cols.max() + margin + 1),
     )
-
-
-class BouncePolicy:
-    """A demo explorer until the frontier explorers exist: forward until blocked, then turn a random number
-    of times (1-6) in a random direction. Batched, seeded.
-
-    Examples:
-        >>> import torch
-        >>> policy = BouncePolicy(2, torch.Generator().manual_seed(0))
-        >>> policy(torch.tensor([[False], [True]])).tolist()[0]
-        0
-    """
-
-    def __init__(self, n: int, generator) -> None:
-        import torch
-
-        self.generator = generator
-        self.turns_left = torch.zeros(n, dtype=torch.long)
-        self.direction = torch.ones(n, dtype=torch.long)
-
-    def __call__(self, collision):
-        import torch
-
-        hit = collision.reshape(-1).cpu() & (self.turns_left == 0)
-        draws = torch.randint(1, 7, hit.shape, generator=self.generator)
-        sides = torch.randint(1, 3, hit.shape, generator=self.generator)
-        self.turns_left = torch.where(hit, draws, self.turns_left)
-        self.direction = torch.where(hit, sides, self.direction)
-        action = torch.where(self.turns_left > 0, self.direction, torch.zeros_like(self.direction))
-        self.turns_left = (self.turns_left - 1).clamp(min=0)
-        return action.to(collision.device)
 
 
 def _episode_frame(td, mapping, ground_truth: np.ndarray, box, trajectory, max_depth: float) -> np.ndarray:

@@ -1,0 +1,88 @@
+"""``python -m sea_torchrl.calibrate``: how much of the projected map is right, with exact and with noisy
+observations (first pass of the noise calibration; the evaluate command takes over with real explorers).
+
+It walks ``episodes`` seeded episodes of ``env.split`` (the same houses and starts for every noise setting)
+with :class:`~sea_torchrl.planning.bounce.BouncePolicy` and reports CovP, ASCP and their ratio after ``steps``
+steps, and which (label, truth) confusions lose the most area.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass
+
+import hydra
+import torch
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
+
+from sea_torchrl.categories import CLASS_NAMES
+from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.sim.segmentation import SegmentationNoise
+
+
+@dataclass
+class CalibrateConfig(RunConfig):
+    """``python -m sea_torchrl.calibrate``: episodes and length."""
+
+    episodes: int = 8  # episodes (one env each, run as one batch), houses 0..episodes-1 of env.split
+    steps: int = 300  # low-level steps per episode
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check(self.episodes >= 1, f"episodes must be >= 1; got {self.episodes}")
+        check(self.steps >= 1, f"steps must be >= 1; got {self.steps}")
+
+
+ConfigStore.instance().store(name="calibrate_schema", node=CalibrateConfig)
+
+
+def measure(cfg: CalibrateConfig, noise: SegmentationNoise) -> dict:
+    """CovP, ASCP (m^2, mean over episodes) and the most costly confusions under ``noise``."""
+    from dataclasses import replace
+
+    from sea_torchrl.envs import make_env
+    from sea_torchrl.planning.bounce import BouncePolicy
+
+    run_cfg = replace(cfg, env=replace(cfg.env, noise=noise, num_scenes=cfg.episodes, scene_order="cycle"))
+    env = make_env(run_cfg, num_envs=cfg.episodes)
+    td = env.reset()
+    policy = BouncePolicy(cfg.episodes, torch.Generator().manual_seed(cfg.seed))
+    for _ in range(cfg.steps):
+        td = env.step(td.set("action", policy(td["collision"])))["next"]
+    labels, truth = env.transform[0].state.labels, env.transform[1].ground_truth
+    wrong = (labels > 0) & (labels != truth)
+    pairs = collections.Counter(zip(labels[wrong].tolist(), truth[wrong].tolist(), strict=True))
+    area = env.transform[0].resolution ** 2
+    return {
+        "covp": float(td["covp"].mean()),
+        "ascp": float(td["ascp"].mean()),
+        "confusions": [
+            (CLASS_NAMES[a], CLASS_NAMES[b], n * area / cfg.episodes) for (a, b), n in pairs.most_common(5)
+        ],
+    }
+
+
+def run(cfg: CalibrateConfig) -> str:
+    rows = [
+        f"{cfg.episodes} episodes of {cfg.steps} steps on {cfg.env.split}, bounce explorer, seed {cfg.seed}",
+        "",
+        "| observations | CovP m^2 | ASCP m^2 | ASCP / CovP | largest losses (label on truth, m^2/episode) |",
+        "|---|---:|---:|---:|---|",
+    ]
+    for name, noise in (("exact", SegmentationNoise.exact()), ("configured noise", cfg.env.noise)):
+        m = measure(cfg, noise)
+        losses = ", ".join(f"{a} on {b} {x:.2f}" for a, b, x in m["confusions"])
+        rows.append(
+            f"| {name} | {m['covp']:.1f} | {m['ascp']:.1f} | {m['ascp'] / m['covp']:.3f} | {losses} |"
+        )
+    return "\n".join(rows)
+
+
+@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="calibrate", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    print(run(to_config(cfg)))
+
+
+if __name__ == "__main__":
+    main()
