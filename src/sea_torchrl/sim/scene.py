@@ -172,6 +172,7 @@ class Scene:
         agent_radius: float = DEFAULT_AGENT_RADIUS,
         step_height: float = DEFAULT_STEP_HEIGHT,
         name: str = "",
+        meta: dict | None = None,
     ) -> Scene:
         """A scene from its class and height grids, with no decorations and ``navigable`` derived.
 
@@ -196,6 +197,7 @@ class Scene:
             agent_radius=agent_radius,
             step_height=step_height,
             name=name,
+            meta=meta or {},
         )
 
     @property

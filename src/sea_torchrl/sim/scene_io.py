@@ -38,7 +38,7 @@ import numpy as np
 import yaml
 
 from sea_torchrl.categories import FLOOR, HEIGHTS, NUM_CLASSES, VOID, WALL
-from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Room, Scene, navigable_mask
+from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Room, Scene
 
 #: Version of the ``.npz`` layout written by :func:`save_scene`; a file of another version is refused.
 FORMAT_VERSION = 1
@@ -224,21 +224,9 @@ def _scene(
     rooms=(),
     meta=None,
 ) -> Scene:
-    zeros = np.zeros(semantic.shape, np.float32)
-    return Scene(
-        semantic=semantic,
-        height=height,
-        resolution=resolution,
-        rooms=tuple(rooms),
-        wall_height=wall_height,
-        decor_class=np.zeros_like(semantic),
-        decor_bottom=zeros,
-        decor_top=zeros.copy(),
-        navigable=navigable_mask(semantic, height, resolution, agent_radius, step_height),
-        agent_radius=agent_radius,
-        step_height=step_height,
-        name=name,
-        meta=meta or {},
+    return Scene.from_grids(
+        semantic, height, resolution, rooms=rooms, wall_height=wall_height, agent_radius=agent_radius,
+        step_height=step_height, name=name, meta=meta,
     )
 
 
