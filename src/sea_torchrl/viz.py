@@ -4,7 +4,7 @@ Command line (hydra ``key=value`` overrides over ``recipes/viz.yaml``)::
 
     python -m sea_torchrl.viz what=scene seed=3 count=3   # three houses -> outputs/viz/scene_3.png
     python -m sea_torchrl.viz what=frame seed=3           # depth and semantic view from a random start
-    python -m sea_torchrl.viz what=rollout seed=3 steps=200   # a random-action walk, its trajectory and views
+    python -m sea_torchrl.viz what=rollout seed=3 steps=200   # a bounce walk, its trajectory and last view
     python -m sea_torchrl.viz what=episode seed=3 steps=500   # MP4: egocentric views and the growing map
     python -m sea_torchrl.viz what=map seed=3 steps=500       # the full projected map beside the ground truth
 
@@ -35,7 +35,7 @@ WHATS = ("scene", "frame", "rollout", "episode", "map")
 class VizConfig(RunConfig):
     """``python -m sea_torchrl.viz``: what to draw and where."""
 
-    what: str = "scene"  # scene | frame | rollout | episode (MP4) | map (M_proj beside the ground truth)
+    what: str = "scene"  # scene | frame | rollout (walk on the plan) | episode (MP4) | map (M_proj vs truth)
     count: int = 3  # what=scene: houses drawn side by side, seeds seed..seed+count-1
     steps: int = 200  # what=rollout/episode/map: steps of the walk
     fps: int = 10  # what=episode: video frames per second
@@ -314,12 +314,11 @@ def run(cfg: VizConfig) -> list[Path]:
             td["depth"][0, 0].cpu().numpy(), td["semantic"][0].cpu().numpy(), env.camera.max_depth
         )
         return [write_png(out / f"frame_{cfg.seed}.png", img)]
-    gen = torch.Generator().manual_seed(cfg.seed)
-    actions = torch.multinomial(torch.tensor([0.6, 0.2, 0.2]), cfg.steps, replacement=True, generator=gen)
+    policy = BouncePolicy(1, torch.Generator().manual_seed(cfg.seed))
     poses, collisions = [td["pose"][0].cpu().numpy()], 0
     start = time.perf_counter()
-    for a in actions:
-        td = env.step(td.set("action", a.view(1).to(env.device)))["next"]
+    for _ in range(cfg.steps):
+        td = env.step(td.set("action", policy(td["collision"])))["next"]
         poses.append(td["pose"][0].cpu().numpy())
         collisions += int(td["collision"].sum())
     elapsed = time.perf_counter() - start
@@ -330,7 +329,7 @@ def run(cfg: VizConfig) -> list[Path]:
         write_png(out / f"rollout_{cfg.seed}_view.png", view),
     ]
     print(
-        f"{cfg.steps} random steps in house seed={cfg.seed} ({len(scene.rooms)} rooms): "
+        f"{cfg.steps} bounce-walk steps in house seed={cfg.seed} ({len(scene.rooms)} rooms): "
         f"{collisions} collisions, "
         f"{cfg.steps / elapsed:.0f} steps/s (one env, unbatched)"
     )
