@@ -50,15 +50,14 @@ def corridor():
 
 
 def test_wall_ahead_lands_on_its_cells_and_floor_between(corridor):
-    # Agent at (1.0, 1.4) facing +x along the north half: nothing between it and the east wall at x = 4.1 m.
-    env, mapping = _mapped([corridor], 1, start=torch.tensor([1.0, 1.4, 0.0]))
+    # Agent at (2.1, 1.4) facing +x along the north half: the east wall's face (x = 4.1 m) is 2 m ahead.
+    env, mapping = _mapped([corridor], 1, start=torch.tensor([2.1, 1.4, 0.0]))
     env.reset()
     labels = mapping.state.labels[0]
     ((r, c_face),) = _cells_of(mapping, [4.1], 1.4)
     assert labels[r, c_face] == WALL or labels[r, c_face - 1] == WALL  # the face, within one cell
-    # The nearest floor the camera sees is 1.07 m ahead; beyond ~3.5 m image rows sample the floor more
-    # sparsely than one per 0.1 m cell, so check the floor from 1.1 m to 2.5 m ahead.
-    floor_cols = [c for (_, c) in _cells_of(mapping, np.arange(2.15, 3.5, 0.1), 1.4)]
+    # The nearest floor the camera sees is 1.07 m ahead: the floor from there to the wall is floor.
+    floor_cols = [c for (_, c) in _cells_of(mapping, np.arange(3.25, 4.0, 0.1), 1.4)]
     assert all(labels[r, c] == FLOOR for c in floor_cols)
     assert not (labels == CEILING).any()  # the ceiling is above the obstacle band: it never lands
 
