@@ -21,5 +21,6 @@ def test_forward_until_blocked_then_one_turn_run_in_one_direction():
 
 def test_seeded_policies_repeat():
     flags = torch.rand(50, 4, 1, generator=torch.Generator().manual_seed(0)) < 0.3
-    a, b = BouncePolicy(4, torch.Generator().manual_seed(1)), BouncePolicy(4, torch.Generator().manual_seed(1))
+    a = BouncePolicy(4, torch.Generator().manual_seed(1))
+    b = BouncePolicy(4, torch.Generator().manual_seed(1))
     assert all(torch.equal(a(f), b(f)) for f in flags)

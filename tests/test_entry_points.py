@@ -53,5 +53,5 @@ def test_bench_mapping_pipeline_table():
 
 def test_calibrate_compares_exact_and_noisy_maps(tmp_path):
     out = _run("sea_torchrl.calibrate", "episodes=1", "steps=4", cwd=tmp_path)
-    lines = [line for line in out.splitlines() if line.startswith("| exact") or line.startswith("| configured")]
+    lines = [line for line in out.splitlines() if line.startswith(("| exact", "| configured"))]
     assert len(lines) == 2

@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import CEILING, CLASS_INDEX, FLOOR, WALL
 from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
-from sea_torchrl.envs import make_env
+from sea_torchrl.envs import make_env, make_low_level_env
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.segmentation import SegmentationNoise
 from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics
@@ -95,9 +95,27 @@ def test_exact_observations_label_what_the_ground_truth_says(corridor):
 
 
 @pytest.mark.parametrize("n", [1, 8])
-def test_check_env_specs_on_make_env(n):
+def test_check_env_specs_on_the_factories(n):
     cfg = RunConfig(env=EnvConfig(num_envs=n, num_scenes=2), mapping=MappingConfig(map_size=SMALL_MAP * 2))
-    check_env_specs(make_env(cfg), seed=0)
+    check_env_specs(make_low_level_env(cfg), seed=0)
+    check_env_specs(make_env(cfg), seed=0)  # with goal periods (ClosedLoopMultiAction)
+
+
+def test_one_outer_step_is_one_goal_period():
+    cfg = RunConfig(
+        env=EnvConfig(num_envs=2, num_scenes=1, max_steps=60), mapping=MappingConfig(map_size=512)
+    )
+    env = make_env(cfg)
+    td = env.reset()
+    covp, counts, truncated = [], [], []
+    for _ in range(3):
+        td = env.step(td.set("goal", torch.tensor([[0.8, 0.0], [-0.5, 0.6]])))["next"]
+        covp.append(td["covp"])
+        counts.append(env.base_env.step_count.tolist())
+        truncated.append(bool(td["truncated"].all()))
+    assert counts == [[25, 25], [50, 50], [60, 60]]  # the third period ends with the episode
+    assert truncated == [False, False, True]
+    assert (covp[1] >= covp[0]).all() and (covp[0] > 0).all()
 
 
 def test_partial_reset_clears_only_masked_envs(two_rooms):
@@ -129,7 +147,7 @@ def test_clone_into_another_env_shares_no_map_state(two_rooms):
 
 def test_transitions_carry_kilobytes_of_map():
     cfg = RunConfig(env=EnvConfig(num_envs=2, num_scenes=1))
-    td = make_env(cfg).rollout(2)
+    td = make_low_level_env(cfg).rollout(2)
     maps = td["next"].select("m_proj", "m_obstacle", "m_explored")
     per_env_step = sum(v.numel() * v.element_size() for v in maps.values()) / 4
     assert per_env_step <= 3 * 128 * 128  # uint8/bool crops: 48 KiB, never the 1280^2 full map

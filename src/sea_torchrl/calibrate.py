@@ -41,11 +41,11 @@ def measure(cfg: CalibrateConfig, noise: SegmentationNoise) -> dict:
     """CovP, ASCP (m^2, mean over episodes) and the most costly confusions under ``noise``."""
     from dataclasses import replace
 
-    from sea_torchrl.envs import make_env
+    from sea_torchrl.envs import make_low_level_env
     from sea_torchrl.planning.bounce import BouncePolicy
 
     run_cfg = replace(cfg, env=replace(cfg.env, noise=noise, num_scenes=cfg.episodes, scene_order="cycle"))
-    env = make_env(run_cfg, num_envs=cfg.episodes)
+    env = make_low_level_env(run_cfg, num_envs=cfg.episodes)
     td = env.reset()
     policy = BouncePolicy(cfg.episodes, torch.Generator().manual_seed(cfg.seed))
     for _ in range(cfg.steps):

@@ -88,6 +88,24 @@ class MappingConfig:
 
 
 @dataclass
+class PlannerConfig:
+    """Long-term goal periods and the FMM controller that turns a goal into low-level actions."""
+
+    goal_period: int = 25  # mu, low-level steps per long-term goal (DESIGN default; one outer env step)
+    replan_interval: int = 4  # controller calls between warm re-solves after new obstacles (1 = every step)
+    goal_radius: float = 0.25  # metres, radius of the goal set around the chosen goal cell
+    reach_radius: float = 0.25  # metres from the goal set that count as reached
+
+    def __post_init__(self) -> None:
+        check(self.goal_period >= 1, f"goal_period must be >= 1; got {self.goal_period}")
+        check(self.replan_interval >= 1, f"replan_interval must be >= 1; got {self.replan_interval}")
+        check(
+            self.goal_radius > 0 and self.reach_radius > 0,
+            f"goal_radius and reach_radius must be > 0 metres; got {self.goal_radius}, {self.reach_radius}",
+        )
+
+
+@dataclass
 class RunConfig:
     """Root of every entry point's config: shared by train, evaluate, bench and viz."""
 
@@ -95,6 +113,7 @@ class RunConfig:
     device: str = "cpu"  # cpu or cuda (cuda:K also accepted)
     env: EnvConfig = field(default_factory=EnvConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def __post_init__(self) -> None:
         check(

@@ -5,18 +5,25 @@ Examples:
     >>> cfg = RunConfig(env=EnvConfig(num_envs=2, num_scenes=1))
     >>> make_sim_env(cfg).batch_size
     torch.Size([2])
-    >>> td = make_env(cfg).rollout(2)
+    >>> td = make_low_level_env(cfg).rollout(2)
     >>> td["next", "m_proj"].shape, td["next", "covp"].shape
     (torch.Size([2, 2, 128, 128]), torch.Size([2, 2, 1]))
+    >>> env = make_env(cfg)                       # one outer step = one goal period of 25 low-level steps
+    >>> td = env.rand_step(env.reset())
+    >>> td["goal"].shape, int(env.base_env.step_count[0])
+    (torch.Size([2, 2]), 25)
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-from torchrl.envs import Compose, TransformedEnv
+from torchrl.data import Bounded, Composite
+from torchrl.envs import Compose, InitTracker, TransformedEnv
+from torchrl.envs.transforms import ClosedLoopMultiAction
 
 from sea_torchrl.config import RunConfig
+from sea_torchrl.planning.controller import FMMController
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.scene import Scene
 from sea_torchrl.sim.scenes import load_split
@@ -62,12 +69,51 @@ def make_mapping(cfg: RunConfig, resolution: float) -> SemanticMapping:
     )
 
 
-def make_env(
+def make_low_level_env(
     cfg: RunConfig, num_envs: int | None = None, scenes: Sequence[Scene] | None = None
 ) -> TransformedEnv:
-    """The standard low-level pipeline: simulator -> :class:`SemanticMapping` -> :class:`ExplorationMetrics`.
+    """Simulator -> :class:`SemanticMapping` -> :class:`ExplorationMetrics`, stepped with low-level actions.
 
     Arguments as :func:`make_sim_env`.
     """
     sim = make_sim_env(cfg, num_envs, scenes)
     return TransformedEnv(sim, Compose(make_mapping(cfg, sim.scenes.resolution), ExplorationMetrics()))
+
+
+def make_controller(cfg: RunConfig, resolution: float) -> FMMController:
+    """The :class:`FMMController` the config describes, for maps of ``resolution`` metres per cell."""
+    p, e = cfg.planner, cfg.env
+    return FMMController(
+        resolution,
+        agent_radius=e.house.agent_radius,
+        forward_step=e.forward_step,
+        turn_angle_deg=e.turn_angle_deg,
+        goal_radius=p.goal_radius,
+        reach_radius=p.reach_radius,
+        period=p.goal_period,
+        replan_interval=p.replan_interval,
+    )
+
+
+def make_env(
+    cfg: RunConfig, num_envs: int | None = None, scenes: Sequence[Scene] | None = None
+) -> TransformedEnv:
+    """The standard pipeline: one outer step is one long-term goal period.
+
+    :func:`make_low_level_env`, then ``ClosedLoopMultiAction(FMMController, steps=goal_period)``: the outer
+    action is ``goal`` (N, 2) in [-1, 1]^2 on the local map (``goal[..., 0]`` along columns / world x), the
+    controller picks the low-level action at every inner step, mapping and metrics run at every inner step,
+    and the outer transition carries the last inner observation. Episodes still end after
+    ``env.max_steps`` low-level steps (500 = 20 periods of 25).
+    """
+    low = make_low_level_env(cfg, num_envs, scenes)
+    n = low.batch_size[0]
+    decision = Composite(
+        goal=Bounded(-1.0, 1.0, shape=(n, 2), device=low.device), shape=(n,), device=low.device
+    )
+    controller = make_controller(cfg, low.base_env.scenes.resolution)
+    low.append_transform(InitTracker())
+    low.append_transform(
+        ClosedLoopMultiAction(controller, steps=cfg.planner.goal_period, decision_spec=decision)
+    )
+    return low

@@ -237,11 +237,11 @@ def run_episode(cfg: VizConfig, video_path: Path | None) -> tuple[np.ndarray, di
     """Walk one episode with the mapping pipeline; optionally write the MP4; return the final map picture."""
     import torch
 
-    from sea_torchrl.envs import make_env
+    from sea_torchrl.envs import make_low_level_env
     from sea_torchrl.sim.scenes import generate_house
 
     scene = generate_house(cfg.seed, cfg.env.house, name=f"seed/{cfg.seed}")
-    env = make_env(cfg, num_envs=1, scenes=[scene])
+    env = make_low_level_env(cfg, num_envs=1, scenes=[scene])
     mapping, metrics = env.transform[0], env.transform[1]
     td = env.reset()
     ground_truth = metrics.ground_truth[0].cpu().numpy()
