@@ -3,6 +3,8 @@ defaults:
   - bench_schema
   - env: indoor
   - _self_
+  # runs in the current folder: no log file or .hydra folder left behind
+  - override hydra/job_logging: disabled
 
 hydra:
   output_subdir: null
