@@ -233,6 +233,29 @@ def _episode_frame(td, mapping, ground_truth: np.ndarray, box, trajectory, max_d
     return np.concatenate([view, np.full((6, view.shape[1], 3), 255, np.uint8), maps], 0)
 
 
+def write_video(path: str | Path, frames: list[np.ndarray], fps: int) -> Path:
+    """Write RGB frames (all of one size) as an MP4 (OpenCV's mp4v codec); parent folders are created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    if not writer.isOpened():
+        raise OSError(f"could not open a video writer for {path}")
+    for frame in frames:
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+    return path
+
+
+def period_frame(env, td) -> np.ndarray:
+    """A video frame of env 0 of a :func:`~sea_torchrl.envs.make_env` pipeline after a goal period: its
+    last view, M_proj beside the ground truth, the agent and the period's goal."""
+    mapping, metrics = env.transform[0], env.transform[1]
+    truth = metrics.ground_truth[0].cpu().numpy()
+    cell = ((td["pose"][0, :2] - mapping.state.origin[0]) / mapping.resolution).flip(-1).cpu().numpy() - 0.5
+    return _episode_frame(td, mapping, truth, scene_box(truth), cell[None], env.base_env.camera.max_depth)
+
+
 def run_episode(cfg: VizConfig, video_path: Path | None) -> tuple[np.ndarray, dict]:
     """Walk one episode with the mapping pipeline; optionally write the MP4; return the final map picture."""
     import torch
@@ -253,26 +276,15 @@ def run_episode(cfg: VizConfig, video_path: Path | None) -> tuple[np.ndarray, di
             -1
         ).cpu().numpy() - 0.5
 
-    trajectory = [cell()]
-    writer = None
+    trajectory, frames = [cell()], []
     for _ in range(cfg.steps):
         td = env.step(td.set("action", policy(td["collision"])))["next"]
         trajectory.append(cell())
         if video_path is not None:
-            frame = _episode_frame(
-                td, mapping, ground_truth, box, np.stack(trajectory), env.base_env.camera.max_depth
-            )
-            if writer is None:
-                video_path.parent.mkdir(parents=True, exist_ok=True)
-                writer = cv2.VideoWriter(
-                    str(video_path),
-                    cv2.VideoWriter_fourcc(*"mp4v"),
-                    cfg.fps,
-                    (frame.shape[1], frame.shape[0]),
-                )
-            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-    if writer is not None:
-        writer.release()
+            path = np.stack(trajectory)
+            frames.append(_episode_frame(td, mapping, ground_truth, box, path, env.base_env.camera.max_depth))
+    if video_path is not None:
+        write_video(video_path, frames, cfg.fps)
     path = np.stack(trajectory)
     agent = np.array([*path[-1], float(td["pose"][0, 2])])
     picture = hstack_padded(

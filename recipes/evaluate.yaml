@@ -1,0 +1,8 @@
+# python -m sea_torchrl.evaluate policy=<random|nearest_frontier|utility_frontier> split=val episodes=20
+defaults:
+  - evaluate_schema
+  - env: indoor
+  - _self_
+
+env:
+  num_envs: 10  # episodes run as one batch of this many envs
