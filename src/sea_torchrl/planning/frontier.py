@@ -282,7 +282,10 @@ class RandomGoal(TensorDictModuleBase):
 
 
 class _FrontierExplorer(TensorDictModuleBase):
-    """Shared shell of the frontier explorers: keys, metre-to-cell conversion, the random fallback."""
+    """Shared shell of the frontier explorers: keys, metre-to-cell conversion, the random fallback.
+
+    Subclasses define ``_cell(explored, obstacle, agent) -> (cell (N, 2) int64, found (N,) bool)``.
+    """
 
     def __init__(self, resolution: float, *, agent_radius: float, min_distance: float, seed: int,
                  goal_key: str) -> None:
@@ -303,10 +306,6 @@ class _FrontierExplorer(TensorDictModuleBase):
     def set_seed(self, seed: int) -> None:
         """Restart the fallback goals' random sequence from ``seed``."""
         self.generator = torch.Generator().manual_seed(int(seed))
-
-    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
-              agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        raise NotImplementedError
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         explored, obstacle = tensordict.get("m_explored"), tensordict.get("m_obstacle")
