@@ -463,3 +463,21 @@ def test_crop_at_respects_padded_sizes():
     grid = torch.arange(1, 25, dtype=torch.uint8).view(2, 3, 4)
     crop = crop_at(grid, torch.tensor([[1, 2], [0, 0]]), (2, 3), limits=torch.tensor([[3, 4], [2, 2]]))
     assert crop.tolist() == [[[7, 8, 0], [11, 12, 0]], [[13, 14, 0], [17, 18, 0]]]
+
+
+def test_near_floor_cells_stop_at_the_first_obstacle_of_each_column():
+    from sea_torchrl.mapping.projection import blind_floor_distance, near_floor_cells
+
+    # An obstacle seen by the left half of the image at 0.6 m forward distance; the right half sees nothing.
+    depth = torch.zeros(1, 1, 128, 128)
+    depth[0, 0, 60:70, :64] = 0.6  # rows near the horizon: heights about the camera's, in the obstacle band
+    reach = blind_floor_distance(CAM)
+    pose = torch.tensor([[5.0, 5.0, 0.0]])
+    cells, valid = near_floor_cells(depth, pose, CAM, 0.05, torch.zeros(1, 2), reach)
+    forward = (cells[0, :, 1].float() + 0.5) * 0.05 - 5.0  # facing +x: forward distance of each sample's cell
+    per_column = valid[0].view(128, -1)
+    left, right = per_column[:64], per_column[64:]
+    assert right.all()  # nothing in view: free up to the blind distance
+    assert not left.all() and left.any()
+    assert forward.view(128, -1)[:64][left].max() < 0.6 + 0.05  # never beyond the obstacle
+    assert abs(reach - CAM.mount_height / ((CAM.image_height - 0.5 - CAM.cy) / CAM.fy)) < 1e-9

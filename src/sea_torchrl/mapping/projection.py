@@ -494,6 +494,77 @@ def _fuse_targets(frame: FrameProjection, height: int, width: int) -> tuple[torc
     return target[inside], frame.keys[inside]
 
 
+def blind_floor_distance(camera: Camera) -> float:
+    """Forward metres to where the lowest image row meets the floor (1.08 m for the default camera).
+
+    Examples:
+        >>> round(blind_floor_distance(Camera()), 3)
+        1.076
+    """
+    lowest = (camera.cy - camera.image_height + 0.5) / camera.fy  # up-slope of the bottom row's centre
+    return camera.mount_height / -lowest if lowest < 0 else 0.0
+
+
+def near_floor_cells(
+    depth: torch.Tensor,
+    pose: torch.Tensor,
+    camera: Camera,
+    resolution: float,
+    origin: torch.Tensor,
+    reach: float,
+    bands: HeightBands | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Floor cells in front of the camera that no image row sees but that are visibly free.
+
+    The lowest image row meets the floor ``mount_height / |up_min|`` metres ahead (1.08 m for the default
+    camera), so the floor nearer than that is never observed, and a frontier explorer would keep choosing it.
+    Along each image column the ray over that floor is free up to the nearest obstacle-band point the column
+    sees (the obstacle is above the floor, so it is in view): those cells, up to ``reach`` metres of forward
+    distance, are returned as explored. Occlusion is respected: nothing behind the column's first obstacle.
+
+    Args:
+        depth: (N, 1, h, w) float, metres of forward distance, 0 = no return.
+        pose: (N, 3) float, ``(x, y, theta)``.
+        camera: intrinsics and mount height.
+        resolution: metres per map cell.
+        origin: (N, 2) float, world ``(x, y)`` of the map's corner.
+        reach: metres of forward distance to cover (the blind floor distance).
+        bands: height bands; default ``HeightBands()``.
+
+    Returns:
+        cells: (N, w * K, 2) int64 map ``(row, col)``, K = samples per column at ``resolution`` spacing;
+        valid: (N, w * K) bool, the sample lies before the column's first obstacle and within ``reach``.
+
+    Examples:
+        >>> cam = Camera(image_width=2, image_height=2, hfov_deg=90.0, max_depth=3.0)
+        >>> depth = torch.tensor([[[[0.0, 0.0], [0.0, 0.0]]]])             # nothing in view: all free
+        >>> cells, valid = near_floor_cells(depth, torch.tensor([[1.02, 1.02, 0.0]]), cam, 0.1,
+        ...                                 torch.zeros(1, 2), reach=0.3)
+        >>> cells[valid].tolist()      # 3 samples (0.05, 0.15, 0.25 m ahead) along each column's ray
+        [[10, 10], [10, 11], [11, 12], [9, 10], [9, 11], [8, 12]]
+    """
+    bands = HeightBands() if bands is None else bands
+    _check_depth(depth, camera)
+    n = depth.shape[0]
+    device = depth.device
+    left, up = pixel_ray_slopes(camera, device=device)
+    z = camera.mount_height + depth * up.view(1, 1, -1, 1)
+    is_obstacle = (depth > 0) & (z >= bands.obstacle_low) & (z < bands.obstacle_high)
+    inf = torch.full((), float("inf"), device=device)
+    nearest = torch.where(is_obstacle, depth, inf).amin(dim=(1, 2))  # (N, w) forward metres
+    k = max(1, math.ceil(reach / resolution))
+    forward = (torch.arange(k, device=device, dtype=torch.float32) + 0.5) * (reach / k)  # (K,)
+    valid = forward.view(1, 1, k) < nearest[:, :, None]  # (N, w, K)
+    pose = pose.to(device=device, dtype=torch.float32)
+    cos, sin = torch.cos(pose[:, 2]).view(n, 1, 1), torch.sin(pose[:, 2]).view(n, 1, 1)
+    lat = left.view(1, -1, 1) * forward.view(1, 1, k)  # (1, w, K) metres to the left
+    x = pose[:, 0].view(n, 1, 1) + forward * cos - lat * sin
+    y = pose[:, 1].view(n, 1, 1) + forward * sin + lat * cos
+    xy = torch.stack((x, y), -1) - origin.to(device=device, dtype=torch.float32).view(n, 1, 1, 2)
+    cells = world_to_cell(xy, resolution).view(n, -1, 2)
+    return cells, valid.view(n, -1)
+
+
 def local_crop(full: torch.Tensor, center_cell: torch.Tensor, size: int) -> torch.Tensor:
     """Agent-centred square crops of full maps (allocentric: map axes, not rotated), 0 off the map.
 
@@ -615,7 +686,8 @@ def _check_full_maps(
     if labels.ndim != 3:
         raise ValueError(f"full_labels must have shape (N, H, W); got {tuple(labels.shape)}")
     for name, tensor, dtype in (
-        ("full_labels", labels, torch.uint8), ("full_obstacle", obstacle, torch.bool),
+        ("full_labels", labels, torch.uint8),
+        ("full_obstacle", obstacle, torch.bool),
         ("full_explored", explored, torch.bool),
     ):
         if tensor.shape != labels.shape or tensor.dtype != dtype:

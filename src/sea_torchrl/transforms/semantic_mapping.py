@@ -16,8 +16,10 @@ from sea_torchrl.mapping.projection import (
     FrameProjection,
     FusedCells,
     HeightBands,
+    blind_floor_distance,
     crop_at,
     fuse_window,
+    near_floor_cells,
     project_frame,
 )
 from sea_torchrl.transforms.env_state import EnvState
@@ -68,8 +70,10 @@ class SemanticMapping(Transform):
 
     - in keys: ``depth`` (N, 1, h, w) float32 metres, ``semantic`` (N, h, w) uint8, ``pose`` (N, 3) float32.
     - out keys: ``m_proj`` (N, M, M) uint8 local crop of M_proj (allocentric, 0 = unknown); ``m_obstacle`` and
-      ``m_explored`` (N, M, M) bool local crops of the planning masks; ``agent_cell`` (N, 2) int64, the
-      agent's ``row, col`` on the full map; ``agent_local_cell`` (N, 2) int64, on the local crop.
+      ``m_explored`` (N, M, M) bool local crops of the planning masks (explored also holds the visibly free
+      floor in front of the camera that no image row reaches, 1.08 m for the default camera);
+      ``agent_cell`` (N, 2) int64, the agent's ``row, col`` on the full map; ``agent_local_cell`` (N, 2)
+      int64, on the local crop.
     - runs: at every low-level step and at reset (written by :meth:`_reset`: TorchRL does not call ``_call``
       at reset). Place it on the low-level env, before any goal-period transform.
     - state: :class:`MapState` buffers of ``N x F x F`` (``F = map_size``), allocated at the first reset and
@@ -161,11 +165,30 @@ class SemanticMapping(Transform):
             labels, obstacle, explored = s.labels[envs], s.obstacle[envs], s.explored[envs]
             fuse_window(labels, obstacle, explored, frame)
             s.labels[envs], s.obstacle[envs], s.explored[envs] = labels, obstacle, explored
+        self._mark_near_floor(obs, envs)
         cell = self.agent_cells(pose, envs).clamp(0, self.map_size - 1)
         visited = s.visited[envs] if not isinstance(envs, slice) else s.visited
         visited[torch.arange(len(cell), device=cell.device), cell[:, 0], cell[:, 1]] = True
         if not isinstance(envs, slice):
             s.visited[envs] = visited
+
+    def _mark_near_floor(self, obs: TensorDictBase, envs: torch.Tensor | slice) -> None:
+        """Explored (not labelled): the free floor in front of the camera that no image row reaches
+        (:func:`~sea_torchrl.mapping.projection.near_floor_cells`), so explorers do not circle it."""
+        s, f = self.state, self.map_size
+        cells, valid = near_floor_cells(
+            obs.get("depth"),
+            obs.get("pose"),
+            self.camera,
+            self.resolution,
+            s.origin[envs],
+            blind_floor_distance(self.camera),
+            self.bands,
+        )
+        valid &= ((cells >= 0) & (cells < f)).all(-1)
+        env = torch.arange(cells.shape[0], device=cells.device) if isinstance(envs, slice) else envs
+        flat = (env[:, None] * f + cells[..., 0]) * f + cells[..., 1]
+        s.explored.view(-1)[flat[valid]] = True
 
     def _write_outputs(self, out: TensorDictBase) -> TensorDictBase:
         s = self.state
