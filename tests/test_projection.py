@@ -468,16 +468,20 @@ def test_crop_at_respects_padded_sizes():
 def test_near_floor_cells_stop_at_the_first_obstacle_of_each_column():
     from sea_torchrl.mapping.projection import blind_floor_distance, near_floor_cells
 
-    # An obstacle seen by the left half of the image at 0.6 m forward distance; the right half sees nothing.
+    # The lowest row of the left half hits an obstacle 0.6 m ahead; the right half sees the floor at the blind
+    # distance.
     depth = torch.zeros(1, 1, 128, 128)
-    depth[0, 0, 60:70, :64] = 0.6  # rows near the horizon: heights about the camera's, in the obstacle band
+    depth[0, 0, -1, :64] = 0.6
+    depth[0, 0, -1, 64:] = blind_floor_distance(CAM)
     reach = blind_floor_distance(CAM)
+    RES = 0.0375  # the default cells: every second column is kept, so the image halves stay halves
     pose = torch.tensor([[5.0, 5.0, 0.0]])
-    cells, valid = near_floor_cells(depth, pose, CAM, 0.05, torch.zeros(1, 2), reach)
-    forward = (cells[0, :, 1].float() + 0.5) * 0.05 - 5.0  # facing +x: forward distance of each sample's cell
-    per_column = valid[0].view(128, -1)
-    left, right = per_column[:64], per_column[64:]
-    assert right.all()  # nothing in view: free up to the blind distance
+    cells, valid = near_floor_cells(depth, pose, CAM, RES, torch.zeros(1, 2), reach)
+    forward = (cells[0, :, 1].float() + 0.5) * RES - 5.0  # facing +x: forward distance of each sample's cell
+    columns = valid.shape[1] // math.ceil(reach / RES)  # the kept (thinned) columns, in image order
+    per_column = valid[0].view(columns, -1)
+    left, right = per_column[: columns // 2], per_column[columns // 2 :]
+    assert right.all()  # the floor at the blind distance: free all the way
     assert not left.all() and left.any()
-    assert forward.view(128, -1)[:64][left].max() < 0.6 + 0.05  # never beyond the obstacle
+    assert forward.view(columns, -1)[: columns // 2][left].max() < 0.6 + RES  # never beyond the obstacle
     assert abs(reach - CAM.mount_height / ((CAM.image_height - 0.5 - CAM.cy) / CAM.fy)) < 1e-9

@@ -512,15 +512,15 @@ def near_floor_cells(
     resolution: float,
     origin: torch.Tensor,
     reach: float,
-    bands: HeightBands | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Floor cells in front of the camera that no image row sees but that are visibly free.
 
-    The lowest image row meets the floor ``mount_height / |up_min|`` metres ahead (1.08 m for the default
+    The lowest image row meets the floor :func:`blind_floor_distance` ahead (1.08 m for the default
     camera), so the floor nearer than that is never observed, and a frontier explorer would keep choosing it.
-    Along each image column the ray over that floor is free up to the nearest obstacle-band point the column
-    sees (the obstacle is above the floor, so it is in view): those cells, up to ``reach`` metres of forward
-    distance, are returned as explored. Occlusion is respected: nothing behind the column's first obstacle.
+    Each column's lowest pixel tells how far its ray runs free over that floor: it hits the floor at the blind
+    distance, or the first obstacle in the way sooner (anything lower than that ray is seen by no pixel at
+    all). The cells along the column's ray up to there, and at most ``reach`` metres of forward distance,
+    are returned: occlusion is respected, nothing behind the first obstacle.
 
     Args:
         depth: (N, 1, h, w) float, metres of forward distance, 0 = no return.
@@ -529,32 +529,36 @@ def near_floor_cells(
         resolution: metres per map cell.
         origin: (N, 2) float, world ``(x, y)`` of the map's corner.
         reach: metres of forward distance to cover (the blind floor distance).
-        bands: height bands; default ``HeightBands()``.
 
     Returns:
-        cells: (N, w * K, 2) int64 map ``(row, col)``, K = samples per column at ``resolution`` spacing;
-        valid: (N, w * K) bool, the sample lies before the column's first obstacle and within ``reach``.
+        cells: (N, w' * K, 2) int64 map ``(row, col)``, w' = the columns kept (thinned so that neighbouring
+        rays are at most a cell apart), K = samples per column at ``resolution`` spacing;
+        valid: (N, w * K) bool, the sample lies before the column's first hit and within ``reach``.
 
     Examples:
         >>> cam = Camera(image_width=2, image_height=2, hfov_deg=90.0, max_depth=3.0)
-        >>> depth = torch.tensor([[[[0.0, 0.0], [0.0, 0.0]]]])             # nothing in view: all free
+        >>> depth = torch.tensor([[[[0.0, 0.0], [0.0, 0.2]]]])  # the right column is blocked 0.2 m ahead
         >>> cells, valid = near_floor_cells(depth, torch.tensor([[1.02, 1.02, 0.0]]), cam, 0.1,
         ...                                 torch.zeros(1, 2), reach=0.3)
-        >>> cells[valid].tolist()      # 3 samples (0.05, 0.15, 0.25 m ahead) along each column's ray
-        [[10, 10], [10, 11], [11, 12], [9, 10], [9, 11], [8, 12]]
+        >>> cells[valid].tolist()      # samples 0.05, 0.15, 0.25 m ahead along each column's ray
+        [[10, 10], [10, 11], [11, 12], [9, 10], [9, 11]]
     """
-    bands = HeightBands() if bands is None else bands
     _check_depth(depth, camera)
     n = depth.shape[0]
     device = depth.device
-    left, up = pixel_ray_slopes(camera, device=device)
-    z = camera.mount_height + depth * up.view(1, 1, -1, 1)
-    is_obstacle = (depth > 0) & (z >= bands.obstacle_low) & (z < bands.obstacle_high)
-    inf = torch.full((), float("inf"), device=device)
-    nearest = torch.where(is_obstacle, depth, inf).amin(dim=(1, 2))  # (N, w) forward metres
+    # Neighbouring columns' rays lie closer together than a cell over this short range: take every
+    # ``stride``-th column so that neighbouring kept rays stay at most a cell apart at ``reach`` (a cell a
+    # ray pair straddles is filled from the next pose).
+    spacing = reach / camera.fx  # metres between neighbouring columns' rays at the far end
+    stride = max(1, int(resolution / spacing))
+    left = pixel_ray_slopes(camera, device=device)[0][::stride]
+    bottom = depth[:, 0, -1, ::stride].to(
+        torch.float32
+    )  # (N, w') forward metres of each column's lowest pixel
+    free = torch.where(bottom > 0, bottom, torch.full((), reach, device=device)).clamp(max=reach)
     k = max(1, math.ceil(reach / resolution))
     forward = (torch.arange(k, device=device, dtype=torch.float32) + 0.5) * (reach / k)  # (K,)
-    valid = forward.view(1, 1, k) < nearest[:, :, None]  # (N, w, K)
+    valid = forward.view(1, 1, k) < free[:, :, None]  # (N, w, K)
     pose = pose.to(device=device, dtype=torch.float32)
     cos, sin = torch.cos(pose[:, 2]).view(n, 1, 1), torch.sin(pose[:, 2]).view(n, 1, 1)
     lat = left.view(1, -1, 1) * forward.view(1, 1, k)  # (1, w, K) metres to the left

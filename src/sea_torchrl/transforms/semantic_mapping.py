@@ -176,19 +176,18 @@ class SemanticMapping(Transform):
         """Explored (not labelled): the free floor in front of the camera that no image row reaches
         (:func:`~sea_torchrl.mapping.projection.near_floor_cells`), so explorers do not circle it."""
         s, f = self.state, self.map_size
+        pose = obs.get("pose")
+        reach = blind_floor_distance(self.camera)
         cells, valid = near_floor_cells(
-            obs.get("depth"),
-            obs.get("pose"),
-            self.camera,
-            self.resolution,
-            s.origin[envs],
-            blind_floor_distance(self.camera),
-            self.bands,
+            obs.get("depth"), pose, self.camera, self.resolution, s.origin[envs], reach
         )
         valid &= ((cells >= 0) & (cells < f)).all(-1)
         env = torch.arange(cells.shape[0], device=cells.device) if isinstance(envs, slice) else envs
+        # Invalid samples write the agent's own cell instead (free: it stands there), so no compaction.
+        agent = self.agent_cells(pose, envs).clamp(0, f - 1)[:, None, :]
+        cells = torch.where(valid[..., None], cells, agent)
         flat = (env[:, None] * f + cells[..., 0]) * f + cells[..., 1]
-        s.explored.view(-1)[flat[valid]] = True
+        s.explored.view(-1).index_fill_(0, flat.view(-1), True)
 
     def _write_outputs(self, out: TensorDictBase) -> TensorDictBase:
         s = self.state
