@@ -171,3 +171,20 @@ def test_running_metrics_equal_an_exact_recount(two_rooms, map_size):
     metrics.recount(torch.arange(3))
     assert torch.allclose(running, metrics.areas, atol=1e-9)
     assert torch.equal(td["covp"][:, 0], running[:, 0].float()) and (running[:, 0] > 0).all()
+
+
+def test_near_floor_marks_the_blind_floor_ahead_as_explored(corridor):
+    start = torch.tensor([1.0, 1.4, 0.0])  # facing +x, nothing for 3 m
+    explored = []
+    for near in (False, True):
+        env = IndoorExplorationEnv([corridor], num_envs=1, noise=SegmentationNoise.exact(), start_pose=start)
+        mapping = SemanticMapping(
+            Camera(), corridor.resolution, map_size=SMALL_MAP, local_size=64, near_floor=near
+        )
+        mapped = TransformedEnv(env, mapping)
+        mapped.reset()
+        explored.append(mapping.state.explored[0])
+        ((r, c),) = _cells_of(mapping, [1.5], 1.4)  # 0.5 m ahead: nearer than the 1.08 m the image reaches
+        assert bool(explored[-1][r, c]) == near
+    assert (explored[1] >= explored[0]).all()  # only adds to what the images saw
+    assert not (mapping.state.labels[explored[1] & ~explored[0]] > 0).any()  # explored, never labelled

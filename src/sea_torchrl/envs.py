@@ -61,23 +61,32 @@ def make_sim_env(
     )
 
 
-def make_mapping(cfg: RunConfig, resolution: float) -> SemanticMapping:
+def make_mapping(cfg: RunConfig, resolution: float, near_floor: bool = False) -> SemanticMapping:
     """The :class:`SemanticMapping` transform the config describes, on maps of ``resolution`` m per cell."""
     m = cfg.mapping
     return SemanticMapping(
-        cfg.env.camera, resolution, map_size=m.map_size, local_size=m.local_size, bands=m.bands
+        cfg.env.camera,
+        resolution,
+        map_size=m.map_size,
+        local_size=m.local_size,
+        bands=m.bands,
+        near_floor=near_floor,
     )
 
 
 def make_low_level_env(
-    cfg: RunConfig, num_envs: int | None = None, scenes: Sequence[Scene] | None = None
+    cfg: RunConfig,
+    num_envs: int | None = None,
+    scenes: Sequence[Scene] | None = None,
+    near_floor: bool = False,
 ) -> TransformedEnv:
     """Simulator -> :class:`SemanticMapping` -> :class:`ExplorationMetrics`, stepped with low-level actions.
 
-    Arguments as :func:`make_sim_env`.
+    Arguments as :func:`make_sim_env`; ``near_floor`` as :class:`SemanticMapping`'s.
     """
     sim = make_sim_env(cfg, num_envs, scenes)
-    return TransformedEnv(sim, Compose(make_mapping(cfg, sim.scenes.resolution), ExplorationMetrics()))
+    mapping = make_mapping(cfg, sim.scenes.resolution, near_floor)
+    return TransformedEnv(sim, Compose(mapping, ExplorationMetrics()))
 
 
 def make_controller(cfg: RunConfig, resolution: float) -> FMMController:
@@ -106,7 +115,7 @@ def make_env(
     and the outer transition carries the last inner observation. Episodes still end after
     ``env.max_steps`` low-level steps (500 = 20 periods of 25).
     """
-    low = make_low_level_env(cfg, num_envs, scenes)
+    low = make_low_level_env(cfg, num_envs, scenes, near_floor=True)  # the explorers need the near floor
     n = low.batch_size[0]
     decision = Composite(
         goal=Bounded(-1.0, 1.0, shape=(n, 2), device=low.device), shape=(n,), device=low.device

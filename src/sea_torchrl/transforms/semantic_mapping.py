@@ -70,8 +70,8 @@ class SemanticMapping(Transform):
 
     - in keys: ``depth`` (N, 1, h, w) float32 metres, ``semantic`` (N, h, w) uint8, ``pose`` (N, 3) float32.
     - out keys: ``m_proj`` (N, M, M) uint8 local crop of M_proj (allocentric, 0 = unknown); ``m_obstacle`` and
-      ``m_explored`` (N, M, M) bool local crops of the planning masks (explored also holds the visibly free
-      floor in front of the camera that no image row reaches, 1.08 m for the default camera);
+      ``m_explored`` (N, M, M) bool local crops of the planning masks (with ``near_floor``, explored also
+      holds the visibly free floor in front of the camera that no image row reaches);
       ``agent_cell`` (N, 2) int64, the agent's ``row, col`` on the full map; ``agent_local_cell`` (N, 2)
       int64, on the local crop.
     - runs: at every low-level step and at reset (written by :meth:`_reset`: TorchRL does not call ``_call``
@@ -93,6 +93,9 @@ class SemanticMapping(Transform):
         map_size: F, cells per side of the full map.
         local_size: M, cells per side of the local crop, <= F.
         bands: the height bands sorting points into floor, obstacle and dropped.
+        near_floor: also mark as explored the visibly free floor in front of the camera that no image row
+            reaches (:func:`~sea_torchrl.mapping.projection.near_floor_cells`); frontier explorers need it,
+            plain mapping does not (it costs about 15 % of a step at N = 64).
 
     Examples:
         >>> from torchrl.envs import TransformedEnv
@@ -113,6 +116,7 @@ class SemanticMapping(Transform):
         map_size: int = 1280,
         local_size: int = 128,
         bands: HeightBands | None = None,
+        near_floor: bool = False,
     ) -> None:
         if (
             not isinstance(map_size, int)
@@ -133,6 +137,7 @@ class SemanticMapping(Transform):
         self.map_size = map_size
         self.local_size = local_size
         self.bands = bands if bands is not None else HeightBands(obstacle_high=camera.mount_height)
+        self.near_floor = bool(near_floor)
         self._env_state = EnvState()
 
     @property
@@ -165,7 +170,8 @@ class SemanticMapping(Transform):
             labels, obstacle, explored = s.labels[envs], s.obstacle[envs], s.explored[envs]
             fuse_window(labels, obstacle, explored, frame)
             s.labels[envs], s.obstacle[envs], s.explored[envs] = labels, obstacle, explored
-        self._mark_near_floor(obs, envs)
+        if self.near_floor:
+            self._mark_near_floor(obs, envs)
         cell = self.agent_cells(pose, envs).clamp(0, self.map_size - 1)
         visited = s.visited[envs] if not isinstance(envs, slice) else s.visited
         visited[torch.arange(len(cell), device=cell.device), cell[:, 0], cell[:, 1]] = True
