@@ -187,4 +187,4 @@ def test_near_floor_marks_the_blind_floor_ahead_as_explored(corridor):
         ((r, c),) = _cells_of(mapping, [1.5], 1.4)  # 0.5 m ahead: nearer than the 1.08 m the image reaches
         assert bool(explored[-1][r, c]) == near
     assert (explored[1] >= explored[0]).all()  # only adds to what the images saw
-    assert not (mapping.state.labels[explored[1] & ~explored[0]] > 0).any()  # explored, never labelled
+    assert not (mapping.state.labels[0][explored[1] & ~explored[0]] > 0).any()  # explored, never labelled
