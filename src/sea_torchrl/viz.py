@@ -233,6 +233,11 @@ def _episode_frame(td, mapping, ground_truth: np.ndarray, box, trajectory, max_d
     return np.concatenate([view, np.full((6, view.shape[1], 3), 255, np.uint8), maps], 0)
 
 
+def _map_cell(td, mapping) -> np.ndarray:
+    """Env 0's position in fractional full-map cells ``(row, col)``, cell centres at whole numbers."""
+    return ((td["pose"][0, :2] - mapping.state.origin[0]) / mapping.resolution).flip(-1).cpu().numpy() - 0.5
+
+
 def write_video(path: str | Path, frames: list[np.ndarray], fps: int) -> Path:
     """Write RGB frames (all of one size) as an MP4 (OpenCV's mp4v codec); parent folders are created."""
     path = Path(path)
@@ -252,7 +257,7 @@ def period_frame(env, td) -> np.ndarray:
     last view, M_proj beside the ground truth, the agent and the period's goal."""
     mapping, metrics = env.transform[0], env.transform[1]
     truth = metrics.ground_truth[0].cpu().numpy()
-    cell = ((td["pose"][0, :2] - mapping.state.origin[0]) / mapping.resolution).flip(-1).cpu().numpy() - 0.5
+    cell = _map_cell(td, mapping)
     return _episode_frame(td, mapping, truth, scene_box(truth), cell[None], env.base_env.camera.max_depth)
 
 
@@ -271,15 +276,10 @@ def run_episode(cfg: VizConfig, video_path: Path | None) -> tuple[np.ndarray, di
     box = scene_box(ground_truth)
     policy = BouncePolicy(1, torch.Generator().manual_seed(cfg.seed))
 
-    def cell() -> np.ndarray:
-        return ((td["pose"][0, :2] - mapping.state.origin[0]) / mapping.resolution).flip(
-            -1
-        ).cpu().numpy() - 0.5
-
-    trajectory, frames = [cell()], []
+    trajectory, frames = [_map_cell(td, mapping)], []
     for _ in range(cfg.steps):
         td = env.step(td.set("action", policy(td["collision"])))["next"]
-        trajectory.append(cell())
+        trajectory.append(_map_cell(td, mapping))
         if video_path is not None:
             path = np.stack(trajectory)
             frames.append(_episode_frame(td, mapping, ground_truth, box, path, env.base_env.camera.max_depth))

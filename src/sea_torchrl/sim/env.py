@@ -12,6 +12,7 @@ from torchrl.envs import EnvBase
 
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import NUM_CLASSES
+from sea_torchrl.masks import masked_envs, reset_envs
 from sea_torchrl.sim.motion import NUM_ACTIONS, NavigableSampler, is_navigable, step_agents
 from sea_torchrl.sim.render import RayCaster
 from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Scene, SceneTensors
@@ -207,11 +208,8 @@ class IndoorExplorationEnv(EnvBase):
 
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.batch_size[0]
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None or self._last_depth is None:
-            envs = torch.arange(n, device=self.device)
-        else:
-            envs = torch.nonzero(mask.reshape(n)).flatten()
+        # The first reset draws every env, whatever the mask: none has an observation yet.
+        envs = reset_envs(tensordict if self._last_depth is not None else None, n, self.device)
         self._draw_episodes(envs)
         depth, semantic = self._observe(envs)
         if self._last_depth is None or len(envs) == n:
@@ -224,7 +222,7 @@ class IndoorExplorationEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         n = self.batch_size[0]
-        active = tensordict.get("_step", None)
+        envs = masked_envs(tensordict, "_step", n, self.device)
         new_pose, collision = step_agents(
             self.pose,
             tensordict.get("action"),
@@ -234,15 +232,14 @@ class IndoorExplorationEnv(EnvBase):
             forward_step=self.forward_step,
             turn_angle=self.turn_angle,
         )
-        if active is None:
+        if envs is None:
             self.pose.copy_(new_pose)
             self.step_count += 1
             self._last_depth, self._last_semantic = self._observe()
         else:
-            envs = torch.nonzero(active.reshape(n)).flatten()
             self.pose[envs] = new_pose[envs]
             self.step_count[envs] += 1
-            collision = collision & active.reshape(n)
+            collision = collision & tensordict.get("_step").reshape(n)
             depth, semantic = self._observe(envs)
             self._last_depth = self._last_depth.index_copy(0, envs, depth)
             self._last_semantic = self._last_semantic.index_copy(0, envs, semantic)

@@ -16,8 +16,8 @@ from sea_torchrl.mapping.metrics import (
     coverage_deltas,
     ground_truth_in_map_frame,
 )
+from sea_torchrl.masks import reset_envs
 from sea_torchrl.transforms.env_state import EnvState
-from sea_torchrl.transforms.masks import reset_envs
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
 

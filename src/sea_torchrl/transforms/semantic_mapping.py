@@ -22,8 +22,8 @@ from sea_torchrl.mapping.projection import (
     near_floor_cells,
     project_frame,
 )
+from sea_torchrl.masks import reset_envs
 from sea_torchrl.transforms.env_state import EnvState
-from sea_torchrl.transforms.masks import reset_envs
 
 
 @dataclass
