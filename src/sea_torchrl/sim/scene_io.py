@@ -27,8 +27,6 @@ Examples:
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import replace
 from pathlib import Path
@@ -37,6 +35,7 @@ import cv2
 import numpy as np
 import yaml
 
+from sea_torchrl.atomic import atomic_write
 from sea_torchrl.categories import FLOOR, HEIGHTS, NUM_CLASSES, VOID, WALL
 from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Room, Scene
 
@@ -60,19 +59,6 @@ ROS_FREE_THRESH = 0.196
 DEFAULT_WALL_HEIGHT = 2.5
 #: Metres per unit of a 16-bit height PNG (millimetres).
 DEFAULT_HEIGHT_SCALE = 0.001
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Write through ``write(file)`` into a temporary file beside ``path``, then rename it into place, so a
-    reader never sees a half-written file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _jsonable(value):
@@ -114,7 +100,7 @@ def save_scene(scene: Scene, path: str | Path) -> Path:
         "room_offsets": np.cumsum([0] + [len(p) for p in polygons]).astype(np.int64),
         "meta": np.str_(json.dumps(scene.meta, default=_jsonable)),
     }
-    _atomic_write(path, lambda f: np.savez_compressed(f, **payload))
+    atomic_write(path, lambda f: np.savez_compressed(f, **payload))
     return path
 
 
