@@ -19,7 +19,7 @@ from sea_torchrl.sim.segmentation import (
 
 N, H, W = 6, 48, 64
 OFF = {"confusion_prob": 0.0, "boundary_prob": 0.0, "flip_prob": 0.0, "missing_prob": 0.0,
-       "depth_noise_std": 0.0}
+       "depth_noise_std": 0.0, "region_prob": 0.0}
 
 
 def only(**knobs: float) -> SegmentationNoise:
@@ -76,6 +76,38 @@ def test_confusion_relabels_whole_segments_within_their_groups():
     # Classes without look-alikes are never confused.
     for c in (0, FLOOR, CLASS_INDEX["ceiling"], CLASS_INDEX["door"]):
         assert (s[semantic == c] == c).all()
+
+
+def test_region_misreads_paint_whole_tiles_one_class_and_keep_void():
+    depth, _ = frames()
+    semantic = torch.full((N, H, W), FLOOR, dtype=torch.uint8)
+    semantic[:, :, :5] = 0  # a void band (no reading) stays void
+    size = 8
+    d, s = corrupt_observation(depth, semantic, only(region_prob=0.5, region_size=size),
+                               torch.Generator().manual_seed(2))
+    assert torch.equal(d, depth) and (s[:, :, :5] == 0).all()
+    changed = (s != semantic) & (semantic > 0)
+    assert ((s[changed] >= 1) & (s[changed] <= 40)).all()
+    # Every frame is uniform on the tiles of one shifted size x size grid (searched over all shifts), and
+    # about region_prob of those tiles changed.
+    tiles = total = 0
+    for i in range(N):
+        grids = [_tile_ids(oy, ox, size) for oy in range(size) for ox in range(size)]
+        uniform = [g for g in grids if all(len(s[i][(g == t) & (semantic[i] > 0)].unique()) <= 1
+                                           for t in g.unique().tolist())]
+        assert uniform, f"frame {i}: no tile grid on which every tile has one class"
+        g = uniform[0]
+        ids = g[semantic[i] > 0].unique().tolist()
+        tiles += sum(bool(changed[i][g == t].any()) for t in ids)
+        total += len(ids)
+    assert 0.3 * total < tiles < 0.7 * total  # about region_prob (a misread may draw floor itself)
+
+
+def _tile_ids(oy: int, ox: int, size: int) -> torch.Tensor:
+    """(H, W) int64 tile index of every pixel on the grid shifted by ``(oy, ox)``."""
+    rows = (torch.arange(H) + oy) // size
+    cols = (torch.arange(W) + ox) // size
+    return rows[:, None] * (W // size + 2) + cols[None, :]
 
 
 def test_similar_table_matches_the_groups():

@@ -9,7 +9,11 @@ each a knob of :class:`SegmentationNoise` that 0 switches off:
   (:data:`SIMILAR_CLASS_GROUPS`), the typical error of a segmenter that finds an object but misnames it;
 - *boundary*: labels bleed one pixel across segment edges;
 - *flip*: salt-and-pepper pixels with a uniformly random class;
-- *missing*: pixels left unsegmented (void).
+- *missing*: pixels left unsegmented (void);
+- *region*: square patches of the image misread as one wrong class (a segmenter's confident mistake on a
+  textured or badly lit patch: a stretch of floor read as a rug-like ``objects``, a wall patch as ``picture``).
+  This is the error that dominates what a learned segmenter gets wrong in the map: it is what the default
+  calibrates (see :class:`SegmentationNoise`).
 
 Depth can get multiplicative Gaussian noise as well (off by default: the paper uses Habitat's exact depth).
 All randomness comes from the ``torch.Generator`` passed in; all knobs 0 returns the inputs unchanged.
@@ -74,8 +78,7 @@ SIMILAR_TABLE, SIMILAR_COUNT = _similar_classes()
 class SegmentationNoise:
     """How far observations stray from the renderer's exact depth and labels (a structured-config node).
 
-    Every knob set to 0 gives exact observations (:meth:`exact`). The defaults are moderate noise, a
-    placeholder until the noise is calibrated against a learned segmenter.
+    Every knob set to 0 gives exact observations (:meth:`exact`).
 
     Args:
         confusion_prob: per frame and per class present, probability that the whole segment of that class is
@@ -87,6 +90,15 @@ class SegmentationNoise:
         missing_prob: per pixel, probability of being left unsegmented (class 0, void), in [0, 1].
         depth_noise_std: standard deviation of multiplicative Gaussian depth noise,
             ``depth * max(0, 1 + std * eps)``, >= 0 (0 depth stays 0).
+        region_prob: per frame, the image is tiled into ``region_size`` pixel squares on a grid shifted by
+            a random offset; each tile is misread with this probability, in [0, 1]: all its labelled
+            (non-void) pixels take one class drawn uniformly from 1..40.
+        region_size: side of the misread tiles, pixels, an int >= 1.
+
+    The defaults are calibrated so that the nearest-frontier explorer on the ``val`` split ends its 500
+    steps with ASCP / CovP in the paper's band (0.44 with ACNet segmentation; docs/results.md gives the
+    measured figure and the command): the region misreads carry most of it, the other knobs add the
+    boundary and pixel errors a segmenter makes.
 
     Examples:
         >>> SegmentationNoise.exact().is_exact, SegmentationNoise().is_exact
@@ -102,9 +114,16 @@ class SegmentationNoise:
     flip_prob: float = 0.01
     missing_prob: float = 0.02
     depth_noise_std: float = 0.0
+    region_prob: float = 0.5
+    region_size: int = 16
 
     def __post_init__(self) -> None:
+        size = self.region_size
+        if not (isinstance(size, int) and not isinstance(size, bool) and size >= 1):
+            raise ValueError(f"SegmentationNoise.region_size must be an int >= 1 pixels; got {size!r}")
         for f in fields(self):
+            if f.name == "region_size":
+                continue
             value = getattr(self, f.name)
             upper = math.inf if f.name == "depth_noise_std" else 1.0
             allowed = "a finite number >= 0" if upper == math.inf else "a number in [0, 1]"
@@ -120,12 +139,12 @@ class SegmentationNoise:
             >>> SegmentationNoise.exact().flip_prob
             0.0
         """
-        return cls(**{f.name: 0.0 for f in fields(cls)})
+        return cls(**{f.name: 0.0 for f in fields(cls) if f.name != "region_size"})
 
     @property
     def is_exact(self) -> bool:
         """True when every knob is 0."""
-        return all(getattr(self, f.name) == 0 for f in fields(self))
+        return all(getattr(self, f.name) == 0 for f in fields(self) if f.name != "region_size")
 
 
 def corrupt_observation(
@@ -166,6 +185,8 @@ def corrupt_observation(
     if noise.depth_noise_std > 0:
         depth = _noisy_depth(depth, noise.depth_noise_std, generator, max_depth)
     labels = semantic
+    if noise.region_prob > 0:
+        labels = _misread_regions(labels, noise.region_prob, noise.region_size, generator)
     if noise.confusion_prob > 0:
         labels = _confuse(labels, noise.confusion_prob, generator)
     if noise.boundary_prob > 0:
@@ -266,6 +287,24 @@ def _confuse(semantic: torch.Tensor, p: float, generator: torch.Generator) -> to
     first = torch.arange(n, device=dev, dtype=torch.int32) * NUM_CLASSES
     index = semantic.to(torch.int32) + first[:, None, None]
     return relabel.view(-1).index_select(0, index.view(-1)).view(semantic.shape)
+
+
+def _misread_regions(semantic: torch.Tensor, p: float, size: int, generator: torch.Generator) -> torch.Tensor:
+    """Tiles of ``size`` pixels (grid offset random per frame), each with prob. ``p`` one random class."""
+    n, h, w = semantic.shape
+    dev = semantic.device
+    rows, cols = (h + size - 2) // size + 1, (w + size - 2) // size + 1  # tiles once the grid is shifted
+    offset = torch.randint(size, (n, 2), generator=generator, device=dev)
+    hit = torch.rand((n, rows, cols), generator=generator, device=dev) < p
+    wrong = torch.randint(1, NUM_CLASSES, (n, rows, cols), generator=generator, device=dev)
+    tile = torch.where(hit, wrong, 0).to(torch.uint8)  # 0 = tile read right
+    # Pixel -> tile by index arithmetic: one gather from the flat (n, rows, cols) tile labels.
+    tile_row = (torch.arange(h, device=dev)[None, :] + offset[:, :1]) // size  # (n, h)
+    tile_col = (torch.arange(w, device=dev)[None, :] + offset[:, 1:]) // size  # (n, w)
+    base = torch.arange(n, device=dev)[:, None] * (rows * cols) + tile_row * cols  # (n, h)
+    index = base[:, :, None] + tile_col[:, None, :]  # (n, h, w)
+    misread = tile.view(-1)[index.view(-1)].view(n, h, w)
+    return torch.where((misread > 0) & (semantic > 0), misread, semantic)
 
 
 def _bleed(semantic: torch.Tensor, p: float, generator: torch.Generator) -> torch.Tensor:
