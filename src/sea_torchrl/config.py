@@ -16,7 +16,7 @@ Examples:
 from __future__ import annotations
 
 from dataclasses import dataclass, field, is_dataclass
-from typing import Any
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -92,16 +92,38 @@ class PlannerConfig:
     """Long-term goal periods and the FMM controller that turns a goal into low-level actions."""
 
     goal_period: int = 25  # mu, low-level steps per long-term goal (DESIGN default; one outer env step)
-    replan_interval: int = 4  # controller calls between warm re-solves after new obstacles (1 = every step)
+    # Controller calls between warm re-solves after relevant new obstacles (1 = at once, like a re-solve
+    # every step); null = only when the agent is stuck. null: on val (nearest_frontier, 50 episodes) CovP was
+    # 71.1 against 71.2 m^2 with 4, for 0.09 instead of 0.22 fmm_distance calls per step (docs/explorers.md).
+    replan_interval: Optional[int] = None  # noqa: UP045 (OmegaConf reads typing.Optional, not int | None)
     goal_radius: float = 0.25  # metres, radius of the goal set around the chosen goal cell
     reach_radius: float = 0.25  # metres from the goal set that count as reached
 
     def __post_init__(self) -> None:
         check(self.goal_period >= 1, f"goal_period must be >= 1; got {self.goal_period}")
-        check(self.replan_interval >= 1, f"replan_interval must be >= 1; got {self.replan_interval}")
+        check(
+            self.replan_interval is None
+            or (isinstance(self.replan_interval, int) and self.replan_interval >= 1),
+            f"replan_interval must be null or an int >= 1; got {self.replan_interval}",
+        )
         check(
             self.goal_radius > 0 and self.reach_radius > 0,
             f"goal_radius and reach_radius must be > 0 metres; got {self.goal_radius}, {self.reach_radius}",
+        )
+
+
+@dataclass
+class CompletionConfig:
+    """Local map completion and confidence (SEA III.B) and the confidence-aware full mapper (III.D)."""
+
+    enabled: bool = False  # make_env adds completion, confidence, the full mapper and CovC / ASCC
+    checkpoint: str = ""  # .pt file of the completion + confidence nets; "" = the shipped default
+
+    def __post_init__(self) -> None:
+        check(isinstance(self.enabled, bool), f"enabled must be true or false; got {self.enabled!r}")
+        check(
+            isinstance(self.checkpoint, str) and (self.checkpoint == "" or self.checkpoint.endswith(".pt")),
+            f"checkpoint must be '' (the shipped default) or a path ending in .pt; got {self.checkpoint!r}",
         )
 
 
@@ -114,6 +136,7 @@ class RunConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    completion: CompletionConfig = field(default_factory=CompletionConfig)
 
     def __post_init__(self) -> None:
         check(

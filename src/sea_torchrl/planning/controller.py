@@ -70,8 +70,9 @@ COLLISION_WIDTHS_M = (0.05, 0.15, 0.25)
 #: Goal-period length in low-level steps (paper: mu = 25); keep equal to ``ClosedLoopMultiAction(steps=)``.
 PERIOD = 25
 #: Steps between the re-solves that pending map changes may wait for (1: at once, decisions as a re-solve at
-#: every step would give; None: only when the agent is stuck); see FMMController and docs/explorers.md.
-REPLAN_INTERVAL = 4
+#: every step would give; None: only when the agent is stuck); see FMMController and docs/explorers.md. None:
+#: in nearest-frontier episodes on val it explored as much as 4 with 2.4x fewer solves (docs/explorers.md).
+REPLAN_INTERVAL = None
 #: Status codes of :attr:`FMMController.status`.
 MOVING, REACHED, UNREACHABLE = 0, 1, 2
 

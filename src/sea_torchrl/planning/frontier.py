@@ -38,9 +38,12 @@ from sea_torchrl.planning.controller import AGENT_RADIUS_M, cell_to_goal
 from sea_torchrl.planning.dilate import dilate_disk
 from sea_torchrl.planning.fmm import fmm_distance
 
-#: Frontier cells closer than this to the agent (geodesic, metres) are skipped while farther ones exist: the
-#: cells beside and behind a fresh agent are unknown, and a goal there only makes it turn on the spot.
-MIN_FRONTIER_DISTANCE_M = 0.5
+#: Frontier cells closer than this to the agent (geodesic, metres) are skipped while farther ones exist. A goal
+#: is held for a whole period (25 steps); one reached in a few steps leaves the agent turning on the spot for
+#: the rest (and the cells beside and behind a fresh agent are always unknown). 2.5 m is about ten forward
+#: steps; measured on val (``nearest_frontier``, 50 episodes, CovP m^2): 0.5 m 65.2, 2.5 m 71.2, 3.5 m 62.7
+#: (docs/results.md).
+MIN_FRONTIER_DISTANCE_M = 2.5
 #: Sensor range for the utility, metres: the depth camera's range (paper: 5 m).
 SENSOR_RANGE_M = 5.0
 #: Side of the coarse grid cells that group frontier cells into clusters, metres.
