@@ -1,4 +1,5 @@
-# python -m sea_torchrl.bench suite=<sim|render|mapping|planner> [sizes=[1,16,64,256]] [steps=60] [device=cuda]
+# python -m sea_torchrl.bench suite=<sim|render|mapping|planner|completion> [sizes=[1,16,64,256]] [steps=60]
+#   [planner_sizes=[16,64]] [periods=4] [device=cuda]
 defaults:
   - bench_schema
   - env: indoor

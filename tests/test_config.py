@@ -23,6 +23,7 @@ def test_default_recipe_composes_to_checked_objects():
         ("device=tpu", "'root'", "device"),
         ("env.camera.hfov_deg=200", "'env.camera'", "hfov_deg"),
         ("env.turn_angle_deg=0", "'env'", "turn_angle_deg"),
+        ("completion.checkpoint=nets.ckpt", "'completion'", "checkpoint"),
     ],
 )
 def test_bad_values_name_the_key_and_the_value(override, where, what):
@@ -30,6 +31,13 @@ def test_bad_values_name_the_key_and_the_value(override, where, what):
         to_config(_compose(override))
     message = str(err.value)
     assert where in message and what in message and override.split("=")[1] in message
+
+
+def test_completion_is_off_by_default_and_takes_a_checkpoint():
+    cfg = to_config(_compose())
+    assert cfg.completion.enabled is False and cfg.completion.checkpoint == ""
+    cfg = to_config(_compose("completion.enabled=true", "completion.checkpoint=runs/c.pt"))
+    assert cfg.completion.enabled is True and cfg.completion.checkpoint == "runs/c.pt"
 
 
 def test_wrong_type_is_refused_by_the_schema():

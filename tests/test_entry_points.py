@@ -55,3 +55,13 @@ def test_calibrate_compares_exact_and_noisy_maps(tmp_path):
     out = _run("sea_torchrl.calibrate", "episodes=1", "steps=4", cwd=tmp_path)
     lines = [line for line in out.splitlines() if line.startswith(("| exact", "| configured"))]
     assert len(lines) == 2
+
+
+def test_planner_episode_bench_fields_match_scikit_fmm():
+    from sea_torchrl.benchmarks import planner_episodes
+
+    cfg = RunConfig(env=EnvConfig(num_scenes=1), mapping=MappingConfig(map_size=384, local_size=96))
+    m = planner_episodes.measure(cfg, n=2, periods=1)
+    assert m["steps"] == cfg.planner.goal_period and m["solves"] >= 1
+    ref_ms, err = planner_episodes._skfmm_per_step(m["log"], repeats=1)
+    assert ref_ms > 0 and err < 1e-3  # warm re-solves included, the controller plans on exact fields

@@ -3,8 +3,10 @@ import json
 import pytest
 import torch
 
-from sea_torchrl.config import EnvConfig, MappingConfig
+from sea_torchrl.config import CompletionConfig, EnvConfig, MappingConfig
 from sea_torchrl.evaluate import EvaluateConfig, run, run_episodes, summarise
+from sea_torchrl.models.checkpoint import save_completion_checkpoint
+from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet
 
 
 def _cfg(tmp_path, policy):
@@ -34,6 +36,20 @@ def test_summary_and_files(tmp_path):
     assert "| random |" in table and (tmp_path / "random_val.md").exists()
     s = summarise({"covp": torch.tensor([[1.0], [3.0]])})
     assert s["covp"]["mean"] == 2.0 and s["covp"]["ci95"] == pytest.approx(1.96)  # std sqrt(2) / sqrt(2)
+
+
+def test_completion_adds_covc_and_ascc_to_the_table_curves_and_json(tmp_path):
+    torch.manual_seed(0)
+    checkpoint = save_completion_checkpoint(tmp_path / "nets.pt", CompletionNet(), ConfidenceNet(), {})
+    cfg = _cfg(tmp_path, "random")
+    cfg.episodes, cfg.completion = 2, CompletionConfig(enabled=True, checkpoint=str(checkpoint))
+    table = run(cfg)
+    data = json.loads((tmp_path / "random_val.json").read_text())
+    for m in ("covp", "ascp", "covc", "ascc"):
+        assert len(data[m]["curve"]) == 2 and len(data[m]["episodes"]) == 2
+    assert all(a <= c for a, c in zip(data["ascc"]["episodes"], data["covc"]["episodes"], strict=True))
+    assert "CovC m^2" in table and "ASCC m^2" in table and "| covc m^2 |" in table
+    assert data["config"]["completion"]["enabled"] is True
 
 
 def test_bad_policy_is_refused():

@@ -3,7 +3,9 @@ the same process (or the same command), never as timed tests.
 
 Suites: ``sim`` (batched simulator vs SerialEnv), ``render`` (ray caster vs a naive one), ``mapping``
 (projection and fusion vs naive versions, and sim + mapping vs sim alone), ``planner`` (torch FMM vs a
-scikit-fmm loop).
+scikit-fmm loop, cold and warm; the controller inside nearest-frontier episodes vs scikit-fmm at every step,
+and the whole low-level pipeline's env-steps/s), ``completion`` (completion + confidence nets per goal period
+for each preset, and the pipeline with completion on vs off).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from omegaconf import DictConfig
 
 from sea_torchrl.config import RunConfig, check, to_config
 
-SUITES = ("sim", "render", "mapping", "planner")
+SUITES = ("sim", "render", "mapping", "planner", "completion")
 
 
 @dataclass
@@ -25,6 +27,8 @@ class BenchConfig(RunConfig):
 
     suite: str = "sim"  # one of SUITES
     sizes: list[int] = field(default_factory=lambda: [1, 16, 64, 256])  # batch sizes N to sweep (suite=sim)
+    planner_sizes: list[int] = field(default_factory=lambda: [16, 64])  # N per row (suite=planner)
+    periods: int = 4  # goal periods per timed row (suite=planner, completion)
     steps: int = 60  # timed steps per configuration (suite=sim)
 
     def __post_init__(self) -> None:
@@ -32,6 +36,9 @@ class BenchConfig(RunConfig):
         check(self.suite in SUITES, f"suite must be one of {SUITES}; got {self.suite!r}")
         check(all(n >= 1 for n in self.sizes), f"sizes must all be >= 1; got {list(self.sizes)}")
         check(self.steps >= 2, f"steps must be >= 2; got {self.steps}")
+        check(all(n >= 1 for n in self.planner_sizes),
+              f"planner_sizes must all be >= 1; got {list(self.planner_sizes)}")
+        check(self.periods >= 1, f"periods must be >= 1; got {self.periods}")
 
 
 ConfigStore.instance().store(name="bench_schema", node=BenchConfig)
@@ -51,9 +58,14 @@ def run(cfg: BenchConfig) -> str:
         from sea_torchrl.benchmarks import mapping_core, sim
 
         return mapping_core.run(cfg.device) + "\n\n" + sim.run_mapping(cfg, steps=cfg.steps)
-    from sea_torchrl.benchmarks import fmm
+    if cfg.suite == "completion":
+        from sea_torchrl.benchmarks import completion
 
-    return fmm.run(cfg.device)
+        return completion.run(cfg, periods=cfg.periods)
+    from sea_torchrl.benchmarks import fmm, planner_episodes
+
+    episodes = planner_episodes.run(cfg, sizes=tuple(cfg.planner_sizes), periods=cfg.periods)
+    return fmm.run(cfg.device) + "\n\n" + episodes
 
 
 @hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="bench", version_base="1.3")

@@ -18,16 +18,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 from torchrl.envs.transforms import ClosedLoopMultiAction
 
 from sea_torchrl.config import RunConfig
+from sea_torchrl.models.checkpoint import load_completion_checkpoint
+from sea_torchrl.models.resnet_fcn import SIZE_MULTIPLE
 from sea_torchrl.planning.controller import FMMController
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.scene import Scene
 from sea_torchrl.sim.scenes import load_split
+from sea_torchrl.transforms.confidence_estimation import ConfidenceEstimation
 from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics
+from sea_torchrl.transforms.full_mapper import ConfidenceAwareFullMapper
+from sea_torchrl.transforms.map_completion import MapCompletion
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
 
@@ -114,7 +120,20 @@ def make_env(
     controller picks the low-level action at every inner step, mapping and metrics run at every inner step,
     and the outer transition carries the last inner observation. Episodes still end after
     ``env.max_steps`` low-level steps (500 = 20 periods of 25).
+
+    With ``cfg.completion.enabled``, SEA's local and full mappers follow, once per goal period
+    (:func:`add_completion`): ``m_cmplt`` and ``m_conf`` join the observation and ``covc`` / ``ascc`` the
+    metrics. The checkpoint (``cfg.completion.checkpoint``, "" = the shipped default) is loaded before
+    anything else is built, so a missing or bad file fails at once.
     """
+    nets = None
+    if cfg.completion.enabled:
+        if cfg.mapping.local_size % SIZE_MULTIPLE:
+            raise ValueError(
+                f"completion.enabled needs mapping.local_size to be a multiple of {SIZE_MULTIPLE} (the "
+                f"networks halve it five times); got {cfg.mapping.local_size}"
+            )
+        nets = load_completion_checkpoint(cfg.completion.checkpoint, device=cfg.device)[:2]
     low = make_low_level_env(cfg, num_envs, scenes, near_floor=True)  # the explorers need the near floor
     n = low.batch_size[0]
     decision = Composite(
@@ -125,4 +144,27 @@ def make_env(
     low.append_transform(
         ClosedLoopMultiAction(controller, steps=cfg.planner.goal_period, decision_spec=decision)
     )
+    if nets is not None:
+        add_completion(low, *nets)
     return low
+
+
+def add_completion(env: TransformedEnv, completion: nn.Module, confidence: nn.Module) -> TransformedEnv:
+    """Append SEA's local and full mappers (III.B, III.D) to ``env``, in place, and return it.
+
+    :class:`MapCompletion` (``m_cmplt``), :class:`ConfidenceEstimation` (``m_conf``; it reads ``m_pred``
+    from the completion transform's state), :class:`ConfidenceAwareFullMapper` (M_conf, M_cmplt) and
+    ``ExplorationMetrics(source="completed")`` (``covc``, ``ascc``). Appended after ``ClosedLoopMultiAction``
+    they run once per goal period.
+
+    Args:
+        env: a pipeline with :class:`SemanticMapping` and the projected :class:`ExplorationMetrics`.
+        completion: ``m_proj -> m_pred`` logits network (e.g. from
+            :func:`~sea_torchrl.models.checkpoint.load_completion_checkpoint`).
+        confidence: ``(m_pred, m_proj) -> confidence logits`` network.
+    """
+    env.append_transform(MapCompletion(completion))
+    env.append_transform(ConfidenceEstimation(confidence))
+    env.append_transform(ConfidenceAwareFullMapper())
+    env.append_transform(ExplorationMetrics(source="completed"))
+    return env

@@ -5,7 +5,8 @@ Every policy sees the same houses and starts: houses ``0..episodes-1`` of the sp
 steps (500: 20 goal periods of 25) through :func:`~sea_torchrl.envs.make_env`; the policy picks a goal per
 period. It prints and writes (``out_dir``) a table of CovP and ASCP after the episode, mean and 95 %
 confidence interval (normal approximation, ``1.96 * std / sqrt(k)``), and the mean curve every period, as
-JSON and markdown. ``video=true`` writes, per batch, an MP4 of env 0 with one frame per goal period.
+JSON and markdown; with ``completion.enabled=true`` also CovC and ASCC of the completed map M_cmplt.
+``video=true`` writes, per batch, an MP4 of env 0 with one frame per goal period.
 """
 
 from __future__ import annotations
@@ -25,6 +26,15 @@ from sea_torchrl.config import RunConfig, check, to_config
 
 POLICIES = ("random", "nearest_frontier", "utility_frontier")
 METRICS = ("covp", "ascp")
+#: Reported too when ``completion.enabled``: the same metrics on the completed map M_cmplt.
+COMPLETED_METRICS = ("covc", "ascc")
+#: Table headers of the metrics.
+NAMES = {"covp": "CovP", "ascp": "ASCP", "covc": "CovC", "ascc": "ASCC"}
+
+
+def metrics_of(cfg: RunConfig) -> tuple[str, ...]:
+    """The metric keys a run reports: CovP and ASCP, and CovC and ASCC when completion is enabled."""
+    return METRICS + COMPLETED_METRICS if cfg.completion.enabled else METRICS
 
 
 @dataclass
@@ -59,8 +69,8 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
 
 
 def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:
-    """Per-episode curves ``{metric: (episodes, periods) float32 m^2}`` after each goal period, and
-    ``"start"``: (episodes, 3) the start poses (the same for every policy)."""
+    """Per-episode curves ``{metric: (episodes, periods) float32 m^2}`` after each goal period (the metrics of
+    :func:`metrics_of`), and ``"start"``: (episodes, 3) the start poses (the same for every policy)."""
     from sea_torchrl.envs import make_env
     from sea_torchrl.viz import period_frame, write_video
 
@@ -69,7 +79,8 @@ def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:
     env = make_env(replace(cfg, env=env_cfg), num_envs=batch)
     policy = make_policy(cfg, env.base_env.scenes.resolution)
     periods = math.ceil(cfg.env.max_steps / cfg.planner.goal_period)
-    curves = {m: [] for m in (*METRICS, "start")}
+    metrics = metrics_of(cfg)
+    curves = {m: [] for m in (*metrics, "start")}
     progress = tqdm(
         total=math.ceil(cfg.episodes / batch) * periods, desc=f"evaluate {cfg.policy}", unit="period"
     )
@@ -77,15 +88,15 @@ def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:
         td = env.reset()
         keep = min(batch, cfg.episodes - first)
         curves["start"].append(td["pose"][:keep].clone())
-        frames, rows = [], {m: [] for m in METRICS}
+        frames, rows = [], {m: [] for m in metrics}
         for _ in range(periods):
             td = env.step(policy(td))["next"]
-            for m in METRICS:
+            for m in metrics:
                 rows[m].append(td[m][:, 0].clone())
             if cfg.video:
                 frames.append(period_frame(env, td))
             progress.update()
-        for m in METRICS:
+        for m in metrics:
             curves[m].append(torch.stack(rows[m], 1)[:keep])
         if cfg.video:
             write_video(Path(cfg.out_dir) / f"{cfg.policy}_episode_{first}.mp4", frames, fps=2)
@@ -109,28 +120,31 @@ def summarise(curves: dict[str, torch.Tensor]) -> dict:
 
 
 def markdown(cfg: EvaluateConfig, summary: dict) -> str:
+    metrics = [m for m in (*METRICS, *COMPLETED_METRICS) if m in summary]
     steps = [cfg.planner.goal_period * (i + 1) for i in range(len(summary["covp"]["curve"]))]
+    cells = [f"{summary[m]['mean']:.2f} ± {summary[m]['ci95']:.2f}" for m in metrics]
+    ratio = summary["ascp"]["mean"] / max(summary["covp"]["mean"], 1e-9)
+    command = f"policy={cfg.policy} split={cfg.split} episodes={cfg.episodes} seed={cfg.seed}"
+    if cfg.completion.enabled:
+        command += f" completion.enabled=true completion.checkpoint={cfg.completion.checkpoint!r}"
     lines = [
-        f"`python -m sea_torchrl.evaluate policy={cfg.policy} split={cfg.split} episodes={cfg.episodes} "
-        f"seed={cfg.seed}`",
+        f"`python -m sea_torchrl.evaluate {command}`",
         "",
-        "| policy | CovP m^2 | ASCP m^2 | ASCP / CovP |",
-        "|---|---:|---:|---:|",
-        f"| {cfg.policy} | {summary['covp']['mean']:.2f} ± {summary['covp']['ci95']:.2f} | "
-        f"{summary['ascp']['mean']:.2f} ± {summary['ascp']['ci95']:.2f} | "
-        f"{summary['ascp']['mean'] / max(summary['covp']['mean'], 1e-9):.3f} |",
+        "| policy | " + " | ".join(f"{NAMES[m]} m^2" for m in metrics) + " | ASCP / CovP |",
+        "|---|" + "---:|" * (len(metrics) + 1),
+        f"| {cfg.policy} | " + " | ".join(cells) + f" | {ratio:.3f} |",
         "",
         "| low-level step | " + " | ".join(str(s) for s in steps) + " |",
         "|---|" + "---:|" * len(steps),
     ]
-    for m in METRICS:
+    for m in metrics:
         lines.append(f"| {m} m^2 | " + " | ".join(f"{v:.1f}" for v in summary[m]["curve"]) + " |")
     return "\n".join(lines)
 
 
 def run(cfg: EvaluateConfig) -> str:
     curves = run_episodes(cfg)
-    summary = summarise({m: curves[m] for m in METRICS})
+    summary = summarise({m: curves[m] for m in metrics_of(cfg)})
     table = markdown(cfg, summary)
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -38,9 +38,9 @@ from sea_torchrl.planning.controller import AGENT_RADIUS_M, cell_to_goal
 from sea_torchrl.planning.dilate import dilate_disk
 from sea_torchrl.planning.fmm import fmm_distance
 
-#: Frontier cells closer than this to the agent (geodesic, metres) are skipped while farther ones exist. A goal
-#: is held for a whole period (25 steps); one reached in a few steps leaves the agent turning on the spot for
-#: the rest (and the cells beside and behind a fresh agent are always unknown). 2.5 m is about ten forward
+#: Frontier cells closer than this to the agent (geodesic, metres) are skipped while farther ones exist. A
+#: goal is held for a whole period (25 steps); one reached in a few steps leaves the agent turning on the spot
+#: for the rest (and the cells beside and behind a fresh agent are always unknown). 2.5 m is about ten forward
 #: steps; measured on val (``nearest_frontier``, 50 episodes, CovP m^2): 0.5 m 65.2, 2.5 m 71.2, 3.5 m 62.7
 #: (docs/results.md).
 MIN_FRONTIER_DISTANCE_M = 2.5

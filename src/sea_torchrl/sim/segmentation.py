@@ -11,7 +11,7 @@ each a knob of :class:`SegmentationNoise` that 0 switches off:
 - *flip*: salt-and-pepper pixels with a uniformly random class;
 - *missing*: pixels left unsegmented (void);
 - *region*: square patches of the image misread as one wrong class (a segmenter's confident mistake on a
-  textured or badly lit patch: a stretch of floor read as a rug-like ``objects``, a wall patch as ``picture``).
+  textured or badly lit patch: a stretch of floor read as ``objects``, a wall patch as ``picture``).
   This is the error that dominates what a learned segmenter gets wrong in the map: it is what the default
   calibrates (see :class:`SegmentationNoise`).
 

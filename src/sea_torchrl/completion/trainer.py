@@ -1,0 +1,611 @@
+"""The completion recipe: pairs, then the completion net, then the confidence net, then the val report.
+
+SEA III.B trains two ResNet FCNs on pairs of projected and ground-truth local maps: the completion network
+(cross entropy of ``m_cmplt`` against ``m_gt``, which only the unseen cells can move:
+:func:`~sea_torchrl.models.completion_ops.completion_loss`), then, with it frozen, the confidence network
+(binary cross entropy against ``m_acc``, whether each completed unseen cell is right:
+:func:`~sea_torchrl.models.completion_ops.confidence_loss`). :func:`run` reads top to bottom::
+
+    collect   ensure_pairs(train), ensure_pairs(val)         reuse cached pairs or roll out explorers
+    for phase in (completion, confidence):
+        for epoch:
+            train_epoch                                      Adam minibatches, checkpoint every K steps
+            evaluate                                         val accuracy / AUROC, logged
+    report    final_report (completion.report)               completion vs two baselines, AUROC, ECE
+              save_completion_checkpoint, metrics.json, report.md
+
+each phase timed (``metrics.json["timings"]``). Minibatches come from the memory-mapped train pairs in the
+order of a permutation drawn per epoch from one seeded ``torch.Generator``, which also draws the
+augmentation (one of the 8 symmetries of the square per batch; the maps are north-up and the houses
+axis-aligned, so a rotated or mirrored pair is as plausible as the original). The networks are built from
+``seed`` inside :func:`torch.random.fork_rng`, so the global RNG is left alone.
+
+**Resume.** ``out_dir/state.pt`` holds both networks, both optimisers, the phase, epoch, position in the
+epoch, step, the epoch's permutation and the generator's state. It is written atomically every
+``checkpoint_every`` steps and at each epoch end; a run started on an ``out_dir`` with a ``state.pt``
+continues from it (after checking that the config is the same), truncates the CSV logs to the saved step,
+and ends with the same weights, bit for bit on CPU, as a run never interrupted.
+
+Examples:
+    >>> cfg = OptimConfig(batch_size=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: batch_size must be an int >= 2 (batch norm needs 2 maps); got 0
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import defaultdict
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tqdm import tqdm
+
+from sea_torchrl.atomic import atomic_write
+from sea_torchrl.completion.baselines import unseen_class_counts
+from sea_torchrl.completion.data import DataConfig, ensure_pairs, load_pairs
+from sea_torchrl.completion.evaluation import (
+    auroc,
+    completion_scores,
+    expected_calibration_error,
+)
+from sea_torchrl.completion.report import final_report, finite, markdown, score_pairs, summary
+from sea_torchrl.config import RunConfig, check
+from sea_torchrl.models.completion_ops import accuracy_target, completion_loss, confidence_loss
+from sea_torchrl.models.resnet_fcn import PRESETS, SIZE_MULTIPLE, CompletionNet, ConfidenceNet
+
+#: The two training phases, in order.
+PHASES: tuple[str, str] = ("completion", "confidence")
+#: Learning-rate schedules within each phase (:func:`learning_rate`).
+SCHEDULES: tuple[str, ...] = ("cosine", "constant")
+#: Logger backends of :func:`torchrl.record.loggers.get_logger` ("" = no logger).
+LOGGERS: tuple[str, ...] = ("csv", "tensorboard", "wandb", "mlflow", "")
+#: The resumable training state inside a run folder.
+STATE_FILE = "state.pt"
+#: The final network pair inside a run folder (with its JSON sidecar).
+CHECKPOINT_FILE = "completion.pt"
+
+
+class TrainingInterrupted(RuntimeError):
+    """Raised by ``stop_after``: the run stops as if killed, keeping only what its last checkpoint saved."""
+
+
+@dataclass
+class ModelConfig:
+    """The two networks (:mod:`sea_torchrl.models.resnet_fcn`)."""
+
+    preset: str = "default"  # FCN size, one of PRESETS: default (CPU minutes) or sscnav (SSCNav's depth, GPU)
+    with_proj: bool = True  # the confidence net also reads the one-hot m_proj (SSCNav's 82 input channels)
+
+    def __post_init__(self) -> None:
+        check(self.preset in PRESETS, f"preset must be one of {tuple(PRESETS)}; got {self.preset!r}")
+        check(isinstance(self.with_proj, bool), f"with_proj must be true or false; got {self.with_proj!r}")
+
+
+@dataclass
+class OptimConfig:
+    """Adam on minibatches of train pairs, completion first, then confidence."""
+
+    batch_size: int = 16  # pairs per minibatch (the last partial batch of an epoch is dropped)
+    completion_epochs: int = 2  # passes over the train pairs for the completion net
+    confidence_epochs: int = 2  # passes for the confidence net (completion frozen)
+    lr: float = 2e-3  # Adam learning rate of the completion net
+    confidence_lr: float = 5e-3  # Adam learning rate of the confidence net
+    weight_decay: float = 0.0  # Adam L2 weight decay of both nets
+    schedule: str = "cosine"  # learning rate over each phase: cosine (from lr down towards 0) or constant
+    augment: bool = True  # apply one random symmetry of the square (rotation, mirror) per minibatch
+
+    def __post_init__(self) -> None:
+        check(
+            isinstance(self.batch_size, int) and self.batch_size >= 2,
+            f"batch_size must be an int >= 2 (batch norm needs 2 maps); got {self.batch_size!r}",
+        )
+        for name in ("completion_epochs", "confidence_epochs"):
+            value = getattr(self, name)
+            check(isinstance(value, int) and value >= 0, f"{name} must be an int >= 0; got {value!r}")
+        for name in ("lr", "confidence_lr"):
+            value = getattr(self, name)
+            check(value > 0, f"{name} must be > 0; got {value!r}")
+        check(self.weight_decay >= 0, f"weight_decay must be >= 0; got {self.weight_decay!r}")
+        check(self.schedule in SCHEDULES, f"schedule must be one of {SCHEDULES}; got {self.schedule!r}")
+
+
+@dataclass
+class CompletionRecipe:
+    """``recipe=completion``: collect pairs if needed, train completion then confidence, report on val."""
+
+    name: str = "completion"  # the recipe's name (= its file recipes/recipe/completion.yaml)
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    eval_every: int = 1  # epochs between val evaluations while training (0 = only the final report)
+    eval_batch_size: int = 32  # pairs per forward pass when evaluating
+    checkpoint_every: int = 50  # optimiser steps between resumable checkpoints (also at every epoch end)
+    logger: str = "csv"  # torchrl logger: csv, tensorboard, wandb, mlflow, or "" for none
+    log_every: int = 10  # optimiser steps between logged training losses
+    progress: bool = True  # show tqdm progress bars
+    stop_after: int = 0  # stop as if killed after this many steps of this process (tests resume); 0 = never
+    export: str = ""  # also save the final pair to this .pt path (e.g. the package's default); "" = no
+
+    def __post_init__(self) -> None:
+        check(self.name == "completion", f"name must be 'completion' for this recipe; got {self.name!r}")
+        for name in ("eval_every", "stop_after"):
+            value = getattr(self, name)
+            check(isinstance(value, int) and value >= 0, f"{name} must be an int >= 0; got {value!r}")
+        for name in ("eval_batch_size", "checkpoint_every", "log_every"):
+            value = getattr(self, name)
+            check(isinstance(value, int) and value >= 1, f"{name} must be an int >= 1; got {value!r}")
+        check(self.logger in LOGGERS, f"logger must be one of {LOGGERS}; got {self.logger!r}")
+        check(
+            self.export == "" or self.export.endswith(".pt"),
+            f"export must be '' or a path ending in .pt; got {self.export!r}",
+        )
+        check(
+            self.data.train_pairs >= self.optim.batch_size,
+            f"data.train_pairs must be >= optim.batch_size ({self.optim.batch_size}); "
+            f"got {self.data.train_pairs}",
+        )
+
+    def check_run(self, cfg: RunConfig) -> None:
+        """Checks that involve the rest of the run config (called by ``TrainConfig``)."""
+        m = cfg.mapping.local_size
+        check(
+            m % SIZE_MULTIPLE == 0,
+            f"mapping.local_size must be a multiple of {SIZE_MULTIPLE} for the completion networks; got {m}",
+        )
+
+
+# ------------------------------------------------------------------------------------------------- timing
+class Timings:
+    """Wall-clock seconds per named phase: ``with timings("evaluate"): ...``; :meth:`summary` for JSON."""
+
+    def __init__(self) -> None:
+        self.total: dict[str, float] = defaultdict(float)
+        self.count: dict[str, int] = defaultdict(int)
+
+    @contextmanager
+    def __call__(self, name: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.total[name] += time.perf_counter() - start
+            self.count[name] += 1
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        return {k: {"seconds": round(v, 3), "calls": self.count[k]} for k, v in self.total.items()}
+
+
+# ------------------------------------------------------------------------------------------ functional core
+def symmetry(maps: tuple[torch.Tensor, ...], rotations: int, mirror: bool) -> tuple[torch.Tensor, ...]:
+    """Rotate each (B, M, M) map by ``rotations`` quarter turns, then mirror its columns if ``mirror``.
+
+    Examples:
+        >>> m = torch.tensor([[[1, 2], [3, 4]]])
+        >>> symmetry((m,), 1, False)[0]
+        tensor([[[2, 4],
+                 [1, 3]]])
+    """
+    out = tuple(torch.rot90(m, rotations, dims=(-2, -1)) for m in maps)
+    return tuple(m.flip(-1) for m in out) if mirror else out
+
+
+def draw_symmetry(generator: torch.Generator) -> tuple[int, bool]:
+    """One of the 8 symmetries of the square, uniformly: (quarter turns, mirror)."""
+    k = int(torch.randint(8, (1,), generator=generator))
+    return k % 4, k >= 4
+
+
+def learning_rate(base: float, step: int, total: int, schedule: str) -> float:
+    """The learning rate of a phase's ``step``-th update (0-based) out of ``total``.
+
+    ``cosine``: ``base * (1 + cos(pi * step / total)) / 2``, from ``base`` down towards 0 (Loshchilov and
+    Hutter's SGDR without restarts); ``constant``: ``base``. A function of the step alone, so a resumed run
+    needs no scheduler state.
+
+    Examples:
+        >>> [round(learning_rate(1.0, s, 4, "cosine"), 3) for s in range(4)]
+        [1.0, 0.854, 0.5, 0.146]
+    """
+    if schedule == "constant":
+        return base
+    return base * 0.5 * (1.0 + math.cos(math.pi * step / max(total, 1)))
+
+
+def completion_step(
+    completion: CompletionNet, optimizer: torch.optim.Optimizer, m_proj: torch.Tensor, truth: torch.Tensor
+) -> float:
+    """One Adam step of the completion net on a minibatch; returns the loss (nats per unseen cell).
+
+    Args:
+        m_proj, truth: (B, M, M) uint8 on the net's device.
+    """
+    loss = completion_loss(completion(m_proj), m_proj, truth)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
+
+
+def confidence_step(
+    completion: CompletionNet,
+    confidence: ConfidenceNet,
+    optimizer: torch.optim.Optimizer,
+    m_proj: torch.Tensor,
+    truth: torch.Tensor,
+) -> float:
+    """One Adam step of the confidence net (completion frozen, in eval mode); returns the loss (nats/cell)."""
+    with torch.no_grad():
+        m_pred = completion(m_proj)
+    logits = confidence(m_pred, m_proj)
+    loss = confidence_loss(logits, accuracy_target(m_pred, truth), m_proj == 0)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
+
+
+@dataclass
+class TrainState:
+    """Where a run stands: phase (index into :data:`PHASES`), epoch and position in it, total steps."""
+
+    phase: int = 0
+    epoch: int = 0
+    position: int = 0  # minibatches of this epoch done
+    step: int = 0  # optimiser steps done over the run
+    perm: torch.Tensor | None = None  # (P,) int64, this epoch's order; None between epochs
+    done: bool = False  # both phases trained
+    history: list = field(default_factory=list)  # per evaluated epoch: phase, epoch, step, val metrics
+
+
+def make_nets(
+    model: ModelConfig, seed: int, device: str | torch.device
+) -> tuple[CompletionNet, ConfidenceNet]:
+    """Both nets, initialised from ``seed`` without touching the global RNG."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        completion = CompletionNet(model.preset)
+        confidence = ConfidenceNet(model.preset, with_proj=model.with_proj)
+    return completion.to(device), confidence.to(device)
+
+
+def save_state(
+    path: Path,
+    state: TrainState,
+    nets: dict[str, torch.nn.Module],
+    optimizers: dict[str, torch.optim.Optimizer],
+    generator: torch.Generator,
+    fingerprint: str,
+) -> None:
+    """Write the resumable state atomically (``torch.save``, readable with ``weights_only=True``)."""
+    payload = {
+        "fingerprint": fingerprint,
+        "state": {k: v for k, v in asdict(state).items() if k != "perm"},
+        "perm": state.perm,
+        "generator": generator.get_state(),
+        "nets": {k: n.state_dict() for k, n in nets.items()},
+        "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
+    }
+    atomic_write(path, lambda f: torch.save(payload, f))
+
+
+def load_state(
+    path: Path,
+    nets: dict[str, torch.nn.Module],
+    optimizers: dict[str, torch.optim.Optimizer],
+    generator: torch.Generator,
+    fingerprint: str,
+) -> TrainState:
+    """Restore what :func:`save_state` wrote into ``nets``, ``optimizers`` and ``generator``.
+
+    Raises:
+        ValueError: the file is unreadable, or was written by a run of another config (naming the keys).
+    """
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
+        raise ValueError(
+            f"{path} is not a readable training state ({type(err).__name__}: {err}); "
+            "delete it to start the run over"
+        ) from None
+    if payload.get("fingerprint") != fingerprint:
+        saved, now = json.loads(payload.get("fingerprint") or "{}"), json.loads(fingerprint)
+        diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
+        raise ValueError(
+            f"{path} belongs to a run of another config (differs at {diff[:5]}): use another "
+            "out_dir, or delete the state to start over"
+        )
+    for k, n in nets.items():
+        n.load_state_dict(payload["nets"][k])
+    for k, o in optimizers.items():
+        o.load_state_dict(payload["optimizers"][k])
+    generator.set_state(payload["generator"])
+    return TrainState(**payload["state"], perm=payload["perm"])
+
+
+def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        out.update(_flatten(v, key + ".") if isinstance(v, dict) else {key: v})
+    return out
+
+
+#: Config keys that change how a run is watched or stored, not what it computes (ignored when resuming).
+NON_RESULT_KEYS = (
+    "out_dir",
+    "recipe.stop_after",
+    "recipe.logger",
+    "recipe.log_every",
+    "recipe.progress",
+    "recipe.checkpoint_every",
+    "recipe.eval_batch_size",
+    "recipe.data.cache_dir",
+    "recipe.export",
+    "env.scene_cache",
+    "completion.enabled",  # the pipeline's use of a checkpoint: collection turns it off, training ignores it
+    "completion.checkpoint",
+)
+
+
+def fingerprint(config: dict[str, Any]) -> str:
+    """JSON of the flattened config without :data:`NON_RESULT_KEYS`: equal fingerprints, equal results."""
+    flat = _flatten(config)
+    return json.dumps(
+        {k: v for k, v in flat.items() if k not in NON_RESULT_KEYS}, sort_keys=True, default=str
+    )
+
+
+# ------------------------------------------------------------------------------------------------ logging
+def make_logger(backend: str, out: Path, name: str, resume_step: int | None):
+    """A torchrl logger under ``out/logs`` (None for ``""``); resuming drops CSV rows after the step."""
+    if not backend:
+        return None
+    from torchrl.record.loggers import get_logger
+
+    logs = out / "logs"
+    if backend == "csv" and resume_step is not None:
+        truncate_csv_logs(logs / name / "scalars", resume_step)
+    return get_logger(backend, logger_name=str(logs), experiment_name=name)
+
+
+def truncate_csv_logs(folder: Path, step: int) -> None:
+    """Drop the rows of every ``step,value`` CSV under ``folder`` logged after ``step``, and all ``final/``
+    rows: a resumed run logs them again."""
+    for path in folder.rglob("*.csv") if folder.is_dir() else ():
+        final = path.relative_to(folder).parts[0] == "final"
+        rows = [r for r in path.read_text().splitlines() if r and not final and int(r.split(",")[0]) <= step]
+        text = "".join(r + "\n" for r in rows).encode()
+        atomic_write(path, lambda f, text=text: f.write(text))
+
+
+def log_scalars(logger, values: dict[str, float], step: int) -> None:
+    if logger is not None:
+        for k, v in values.items():
+            if v is not None and math.isfinite(v):
+                logger.log_scalar(k, float(v), step=step)
+
+
+# ----------------------------------------------------------------------------------------------- training
+@dataclass
+class Trainer:
+    """What :func:`train_epoch` needs: the nets, optimisers, generator, data, and where to save."""
+
+    nets: dict[str, torch.nn.Module]
+    optimizers: dict[str, torch.optim.Optimizer]
+    generator: torch.Generator
+    train: TensorDictBase
+    recipe: CompletionRecipe
+    device: str
+    state_path: Path
+    fingerprint: str
+    logger: Any = None
+    bar: Any = None
+    steps_this_process: int = 0
+
+    def save(self, state: TrainState) -> None:
+        save_state(self.state_path, state, self.nets, self.optimizers, self.generator, self.fingerprint)
+
+
+def train_epoch(t: Trainer, state: TrainState) -> list[float]:
+    """Finish the current epoch of the current phase from ``state.position``; returns the step losses.
+
+    Checkpoints every ``checkpoint_every`` steps within the epoch; at its end ``state`` points at the next
+    epoch and the caller saves it (after evaluating). ``stop_after`` raises :class:`TrainingInterrupted`
+    after a step, saving nothing more.
+    """
+    r = t.recipe
+    phase, b = PHASES[state.phase], r.optim.batch_size
+    pairs = t.train.batch_size[0]
+    steps = pairs // b
+    epochs = (r.optim.completion_epochs, r.optim.confidence_epochs)[state.phase]
+    base = r.optim.lr if phase == "completion" else r.optim.confidence_lr
+    optimizer = t.optimizers[phase]
+    if state.perm is None:
+        state.perm = torch.randperm(pairs, generator=t.generator)
+    completion, confidence = t.nets["completion"], t.nets["confidence"]
+    if phase == "completion":
+        completion.train().requires_grad_(True)
+    else:
+        completion.eval().requires_grad_(False)
+        confidence.train()
+    losses, window = [], []
+    for i in range(state.position, steps):
+        batch = t.train[state.perm[i * b : (i + 1) * b]]
+        maps = tuple(batch.get(k).to(t.device) for k in ("m_proj", "truth"))
+        if r.optim.augment:
+            maps = symmetry(maps, *draw_symmetry(t.generator))
+        m_proj, truth = (m.contiguous() for m in maps)
+        lr = learning_rate(base, state.epoch * steps + i, epochs * steps, r.optim.schedule)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        if phase == "completion":
+            loss = completion_step(completion, optimizer, m_proj, truth)
+        else:
+            loss = confidence_step(completion, confidence, optimizer, m_proj, truth)
+        state.position, state.step = i + 1, state.step + 1
+        t.steps_this_process += 1
+        losses.append(loss)
+        window.append(loss)
+        if state.step % r.log_every == 0:
+            values = {f"train/{phase}_loss": sum(window) / len(window), f"train/{phase}_lr": lr}
+            log_scalars(t.logger, values, state.step)
+            window = []
+        if t.bar is not None:
+            t.bar.update()
+            t.bar.set_postfix_str(f"{phase} loss {loss:.3f}")
+        if state.position < steps and state.step % r.checkpoint_every == 0:
+            t.save(state)
+        if r.stop_after and t.steps_this_process >= r.stop_after:
+            raise TrainingInterrupted(f"stopped after {t.steps_this_process} steps (stop_after)")
+    state.epoch, state.position, state.perm = state.epoch + 1, 0, None
+    return losses
+
+
+def evaluate(t: Trainer, val: TensorDictBase, phase: str, step: int) -> dict[str, float]:
+    """Val metrics while training: completion accuracy and loss; in the confidence phase AUROC and ECE too."""
+    confidence = t.nets["confidence"] if phase == "confidence" else None
+    s = score_pairs(
+        t.nets["completion"], confidence, val, batch_size=t.recipe.eval_batch_size, device=t.device
+    )
+    cm = s["cm"]["completion"]
+    out = {"val/completion_accuracy": completion_scores(cm)["accuracy"], "val/completion_loss": s["loss"]}
+    if confidence is not None:
+        out.update(
+            {
+                "val/confidence_auroc": auroc(s["conf"], s["correct"]),
+                "val/confidence_ece": expected_calibration_error(s["conf"], s["correct"]),
+                "val/confidence_loss": s["confidence_loss"],
+            }
+        )
+    log_scalars(t.logger, out, step)
+    return out
+
+
+def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[str, Any]:
+    """The whole recipe (module docstring): returns the final metrics, also in ``out_dir/metrics.json``.
+
+    Args:
+        cfg: the checked run config (seed, device, env incl. noise, mapping, planner).
+        recipe: the completion recipe's settings.
+        out_dir: the run folder; a ``state.pt`` there is resumed.
+
+    Raises:
+        TrainingInterrupted: ``recipe.stop_after`` was reached.
+        ValueError: ``state.pt`` belongs to a run of another config.
+    """
+    recipe.check_run(cfg)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    timings = Timings()
+    r = recipe
+    with timings("collect"):
+        train_path = ensure_pairs(cfg, r.data, "train", progress=r.progress)
+        val_path = ensure_pairs(cfg, r.data, "val", progress=r.progress)
+    train, train_meta = load_pairs(train_path)
+    val, val_meta = load_pairs(val_path)
+    train = train.select("m_proj", "truth", "unseen")
+    completion, confidence = make_nets(r.model, cfg.seed, cfg.device)
+    nets = {"completion": completion, "confidence": confidence}
+    optimizers = {
+        "completion": torch.optim.Adam(
+            completion.parameters(), lr=r.optim.lr, weight_decay=r.optim.weight_decay
+        ),
+        "confidence": torch.optim.Adam(
+            confidence.parameters(), lr=r.optim.confidence_lr, weight_decay=r.optim.weight_decay
+        ),
+    }
+    generator = torch.Generator().manual_seed(cfg.seed)
+    config = {**asdict(cfg), "recipe": asdict(r), "out_dir": str(out)}
+    state_path, fp = out / STATE_FILE, fingerprint(config)
+    resumed = state_path.exists()
+    state = load_state(state_path, nets, optimizers, generator, fp) if resumed else TrainState()
+    logger = make_logger(r.logger, out, r.name, state.step if resumed else None)
+    epochs = (r.optim.completion_epochs, r.optim.confidence_epochs)
+    total = sum(epochs) * (train.batch_size[0] // r.optim.batch_size)
+    bar = tqdm(total=total, initial=state.step, desc="train", unit="step", disable=not r.progress)
+    t = Trainer(nets, optimizers, generator, train, r, cfg.device, state_path, fp, logger, bar)
+    try:
+        while not state.done:
+            if state.epoch >= epochs[state.phase]:
+                state.phase, state.epoch = state.phase + 1, 0
+                state.done = state.phase >= len(PHASES)
+                t.save(state)
+                continue
+            phase, epoch = PHASES[state.phase], state.epoch
+            with timings(f"train_epoch_{phase}"):
+                losses = train_epoch(t, state)
+            if r.eval_every and (epoch + 1) % r.eval_every == 0:
+                with timings("evaluate"):
+                    metrics = evaluate(t, val, phase, state.step)
+                loss = sum(losses) / max(len(losses), 1)
+                entry = {"phase": phase, "epoch": epoch, "step": state.step, **metrics, "train_loss": loss}
+                state.history.append(finite(entry))
+            with timings("checkpoint"):
+                t.save(state)
+    finally:
+        bar.close()
+    with timings("report"):
+        class_counts = unseen_class_counts(train)
+        scored = score_pairs(
+            completion,
+            confidence,
+            val,
+            batch_size=r.eval_batch_size,
+            device=cfg.device,
+            class_counts=class_counts,
+            baselines=True,
+            progress=r.progress,
+        )
+        report = final_report(scored, class_counts)
+    with timings("log"):
+        headline = summary(report)
+        log_scalars(
+            logger,
+            {f"final/{k}_{p}": v for k, d in headline.items() if isinstance(d, dict) for p, v in d.items()},
+            state.step,
+        )
+        log_scalars(
+            logger,
+            {
+                "final/confidence_auroc": headline["confidence_auroc"],
+                "final/confidence_ece": headline["confidence_ece"],
+            },
+            state.step,
+        )
+        data = {"train": {"path": str(train_path), **train_meta}, "val": {"path": str(val_path), **val_meta}}
+        meta = {
+            "recipe": r.name,
+            "seed": cfg.seed,
+            "steps": state.step,
+            "data": data,
+            "metrics": headline,
+            "config": finite(config),
+        }
+        from sea_torchrl.models.checkpoint import save_completion_checkpoint
+
+        for path in (out / CHECKPOINT_FILE, *([Path(r.export)] if r.export else [])):
+            save_completion_checkpoint(path, completion, confidence, finite(meta))
+    result = {
+        "recipe": r.name,
+        "seed": cfg.seed,
+        "steps": state.step,
+        "checkpoint": str(out / CHECKPOINT_FILE),
+        "data": {k: {"path": v["path"], "pairs": v["pairs"]} for k, v in data.items()},
+        "summary": headline,
+        "val": report,
+        "history": state.history,
+        "timings": timings.summary(),
+    }
+    text = json.dumps(result, indent=1).encode()
+    atomic_write(out / "metrics.json", lambda f: f.write(text))
+    md = markdown(report, title=f"recipe={r.name} seed={cfg.seed}: {out}", timings=result["timings"]).encode()
+    atomic_write(out / "report.md", lambda f: f.write(md))
+    return result

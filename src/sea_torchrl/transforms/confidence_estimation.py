@@ -1,0 +1,102 @@
+"""`ConfidenceEstimation`: the local confidence map m_conf of every env, once per goal period (SEA III.B)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torchrl.data import Bounded, Composite
+
+from sea_torchrl.transforms.exploration_metrics import find_transform
+from sea_torchrl.transforms.local_network import LocalMapNetwork
+from sea_torchrl.transforms.map_completion import MapCompletion
+
+
+@dataclass
+class ConfidenceState:
+    """Buffers of one env's :class:`ConfidenceEstimation`.
+
+    Attributes:
+        m_conf: (N, M, M) float32 in [0, 1], the last local confidence maps.
+    """
+
+    m_conf: torch.Tensor
+
+
+class ConfidenceEstimation(LocalMapNetwork):
+    """How likely each cell of the local completed map is right: ``sigmoid(net(m_pred, m_proj))``.
+
+    Card:
+
+    - in keys: ``m_proj`` (N, M, M) uint8; and ``m_pred`` (N, 41, M, M) float32 logits, read from the state
+      of the :class:`~sea_torchrl.transforms.map_completion.MapCompletion` before it in the same env (not
+      from the tensordict: transitions carry kilobytes, m_pred is 2.7 MB per env).
+    - out keys: ``m_conf`` (N, M, M) float32 in [0, 1]; observed cells (``m_proj > 0``) are 1: their class
+      is what the agent saw, and the full mapper must never let a guess overwrite them.
+    - runs: once per outer step and at reset, after :class:`MapCompletion` (after ``ClosedLoopMultiAction``).
+    - state: :class:`ConfidenceState`, the last ``m_conf``, one per base env, allocated at the first reset;
+      a partial reset recomputes only the envs of ``"_reset"``.
+
+    The network runs batched under ``torch.inference_mode`` on the env's device (moved there at reset),
+    always in eval mode and without ``requires_grad``.
+
+    Args:
+        net: ``net(m_pred (N, C, M, M) float, m_proj (N, M, M) uint8) -> (N, M, M)`` float logits, e.g.
+            :class:`~sea_torchrl.models.resnet_fcn.ConfidenceNet`.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import Compose, TransformedEnv
+        >>> from sea_torchrl.camera import Camera
+        >>> from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet
+        >>> from sea_torchrl.sim.env import IndoorExplorationEnv
+        >>> from sea_torchrl.sim.scenes import load_split
+        >>> from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+        >>> scenes = load_split("train", 1)
+        >>> _ = torch.manual_seed(0)
+        >>> env = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=2), Compose(
+        ...     SemanticMapping(Camera(), scenes[0].resolution, map_size=256, local_size=64),
+        ...     MapCompletion(CompletionNet()), ConfidenceEstimation(ConfidenceNet())))
+        >>> td = env.reset()
+        >>> bool((td["m_conf"][td["m_proj"] > 0] == 1).all()), "m_pred" in td.keys()
+        (True, False)
+    """
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__(net, "m_conf", "(m_pred, m_proj) to logits")
+
+    def _completion(self) -> MapCompletion:
+        completion = find_transform(self.container, MapCompletion)
+        if completion is None or completion.state is None:
+            raise RuntimeError(
+                "ConfidenceEstimation reads m_pred from a MapCompletion before it in the same TransformedEnv"
+            )
+        return completion
+
+    def _run(self, m_proj: torch.Tensor, envs: torch.Tensor | None, allocate: bool = False) -> None:
+        """Confidence of ``envs`` (all when None) into the state; ``allocate`` makes the buffer first."""
+        m_pred = self._completion().m_pred
+        with torch.inference_mode():
+            if envs is not None:
+                m_pred = m_pred[envs]
+            m_conf = torch.sigmoid(self.net(m_pred, m_proj).float())
+            m_conf = torch.where(m_proj > 0, 1.0, m_conf)
+            if allocate:
+                self._env_state.set(
+                    self, ConfidenceState(m_conf=torch.zeros_like(m_conf, dtype=torch.float32))
+                )
+            if envs is None:
+                self.state.m_conf.copy_(m_conf)
+            else:
+                self.state.m_conf.index_copy_(0, envs, m_conf)
+
+    def _output(self) -> torch.Tensor:
+        return self.state.m_conf
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        proj = observation_spec["m_proj"]
+        observation_spec["m_conf"] = Bounded(
+            0.0, 1.0, shape=proj.shape, dtype=torch.float32, device=proj.device
+        )
+        return observation_spec
