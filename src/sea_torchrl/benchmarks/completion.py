@@ -67,7 +67,7 @@ def pipeline_steps_per_s(cfg: RunConfig, n: int, periods: int) -> float:
     return n * periods * cfg.planner.goal_period / (time.perf_counter() - start)
 
 
-def run(cfg: RunConfig, n: int = 16, periods: int = 3, repeats: int = 3) -> str:
+def run(cfg: RunConfig, n: int = 16, periods: int = 3, repeats: int = 2) -> str:
     """Markdown tables: network ms per goal period per preset, and env-steps/s with completion off and on."""
     from sea_torchrl.models.checkpoint import save_completion_checkpoint
 
