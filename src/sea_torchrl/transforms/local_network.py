@@ -4,6 +4,8 @@ goal period (:class:`~sea_torchrl.transforms.map_completion.MapCompletion`,
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import torch
 from tensordict import TensorDictBase
 from torch import nn
@@ -21,7 +23,7 @@ def prepare_net(net: nn.Module, device: torch.device) -> None:
         net.to(device)
 
 
-class LocalMapNetwork(Transform):
+class LocalMapNetwork(Transform, ABC):
     """Reads ``m_proj``, runs ``net`` on the envs that need it, writes one (N, M, M) output key.
 
     Subclasses define ``_run(m_proj, envs, allocate)`` (compute for ``envs``, all when None, into the
@@ -48,11 +50,13 @@ class LocalMapNetwork(Transform):
         self.net.eval()  # an inference transform: batch norm never sees env data in training mode
         return self
 
+    @abstractmethod
     def _run(self, m_proj: torch.Tensor, envs: torch.Tensor | None, allocate: bool = False) -> None:
-        raise NotImplementedError
+        """Compute the output of ``envs`` (all when None) from their ``m_proj`` into the state."""
 
+    @abstractmethod
     def _output(self) -> torch.Tensor:
-        raise NotImplementedError
+        """The (N, M, M) state tensor written under the out key."""
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         m_proj = tensordict_reset.get("m_proj")
