@@ -65,3 +65,15 @@ def test_planner_episode_bench_fields_match_scikit_fmm():
     assert m["steps"] == cfg.planner.goal_period and m["solves"] >= 1
     ref_ms, err = planner_episodes._skfmm_per_step(m["log"], repeats=1)
     assert ref_ms > 0 and err < 1e-3  # warm re-solves included, the controller plans on exact fields
+
+
+def test_completion_bench_times_the_seeded_recipe_nets():
+    import torch
+
+    from sea_torchrl.benchmarks.completion import network_ms
+    from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet, count_parameters
+
+    r = network_ms("default", 2, 64, torch.device("cpu"), repeats=1)
+    assert r["ms"] > 0
+    assert r["completion_params"] == count_parameters(CompletionNet("default"))
+    assert r["confidence_params"] == count_parameters(ConfidenceNet("default"))

@@ -25,10 +25,10 @@ from sea_torchrl.config import RunConfig
 
 
 def _nets(preset: str, seed: int):
-    from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet
+    """The recipe's seeded pair of ``preset`` (global RNG untouched), in eval mode."""
+    from sea_torchrl.completion.trainer import ModelConfig, make_nets
 
-    torch.manual_seed(seed)
-    return CompletionNet(preset).eval(), ConfidenceNet(preset).eval()
+    return tuple(net.eval() for net in make_nets(ModelConfig(preset=preset), seed, "cpu"))
 
 
 def network_ms(preset: str, n: int, size: int, device: torch.device, repeats: int, seed: int = 0) -> dict:
