@@ -210,8 +210,8 @@ def test_batch_equals_each_env_alone_and_blocks_do_not_matter():
     poses = [[1.0, 1.5, 0.2], [2.0, 4.0, -0.1], [1.2, 2.5, 2.5], [4.0, 3.7, 3.0], [0.5, 0.5, 0.8]]
     idx = [0, 1, 0, 1, 1]
     batch = SceneTensors.stack(scenes)
-    depth, label = render(batch, poses, idx, block_envs=2)
-    whole_depth, whole_label = render(batch, poses, idx, block_envs=None)
+    depth, label = render(batch, poses, idx, block_envs=2, backend="torch")
+    whole_depth, whole_label = render(batch, poses, idx, block_envs=None, backend="torch")
     assert torch.equal(depth, whole_depth) and torch.equal(label, whole_label)
     for i, (p, s) in enumerate(zip(poses, idx, strict=True)):
         alone_depth, alone_label = render([scenes[s]], p)  # its own batch: no padding from the other scene
@@ -224,7 +224,7 @@ def test_smaller_batches_reuse_the_buffers_of_larger_ones():
     batch = SceneTensors.stack([Scene.from_grids(semantic, height, RES, wall_height=WALL_H)])
     pose = torch.tensor([[1.0, 2.5, 0.1], [1.5, 1.0, 0.9], [0.6, 4.0, -0.7], [2.0, 2.0, 3.0]])
     idx = torch.zeros(4, dtype=torch.int64)
-    caster = RayCaster(CAM, RES, block_envs=3)
+    caster = RayCaster(CAM, RES, block_envs=3, backend="torch")
     depth, label = caster(batch, idx, pose)
     part_depth, part_label = caster(batch, idx[1:3], pose[1:3])  # a partial reset renders a subset
     assert torch.equal(part_depth, depth[1:3]) and torch.equal(part_label, label[1:3])
@@ -260,6 +260,25 @@ def test_agrees_with_a_brute_force_marcher():
     assert ((depth > 0) == (ref_depth > 0)).float().mean() > 0.985
     both = (depth > 0) & (ref_depth > 0) & (label == ref_label)
     assert ((depth - ref_depth).abs()[both] <= RES).float().mean() > 0.99
+
+
+def test_kernel_and_torch_backends_render_the_same_images():
+    # The compiled column loop and the vectorised torch ops do the same float32 arithmetic: the same
+    # depths and labels, bit for bit, on generated houses (furniture, decorations, ceilings, doorways).
+    from sea_torchrl.sim.scenes import generate_house
+
+    scenes = [generate_house(seed) for seed in (3, 4)]
+    batch = SceneTensors.stack(scenes)
+    gen = torch.Generator().manual_seed(0)
+    idx = torch.randint(2, (48,), generator=gen)
+    cells = torch.cat([torch.nonzero(batch.navigable[int(i)])[
+        torch.randint(int(batch.navigable[int(i)].sum()), (1,), generator=gen)] for i in idx])
+    pose = torch.cat([(cells.flip(-1).float() + 0.5) * batch.resolution,
+                      (torch.rand(48, 1, generator=gen) * 2 - 1) * math.pi], 1)
+    fast = RayCaster(CAM, batch.resolution, backend="kernel")(batch, idx, pose)
+    slow = RayCaster(CAM, batch.resolution, backend="torch")(batch, idx, pose)
+    assert torch.equal(fast[0], slow[0]) and torch.equal(fast[1], slow[1])
+    assert {CEILING, WALL, FLOOR} <= set(fast[1].unique().tolist())  # the comparison covers all stages
 
 
 def test_edits_in_place_are_seen():
@@ -305,6 +324,8 @@ def test_bad_inputs_raise_clear_errors():
         RayCaster(CAM, RES, sample_step=2 * RES)
     with pytest.raises(ValueError, match="block_envs"):
         RayCaster(CAM, RES, block_envs=0)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        RayCaster(CAM, RES, backend="numpy")
     with pytest.raises(ValueError, match="out must be"):
         caster(batch, idx, pose, out=(torch.empty(1, 128, 128), torch.empty(1, 128, 128, dtype=torch.uint8)))
     low = SceneTensors.stack([Scene.from_grids(semantic, height, RES, wall_height=0.5)])

@@ -110,6 +110,24 @@ def _tile_ids(oy: int, ox: int, size: int) -> torch.Tensor:
     return rows[:, None] * (W // size + 2) + cols[None, :]
 
 
+@pytest.mark.parametrize("knobs", [
+    {"region_prob": 0.5}, {"confusion_prob": 0.7}, {"boundary_prob": 0.4}, {"boundary_prob": 1.0},
+    {"region_prob": 0.5, "confusion_prob": 0.3, "boundary_prob": 0.3, "flip_prob": 0.05,
+     "missing_prob": 0.05},
+])
+def test_kernel_and_torch_backends_give_the_same_labels(knobs):
+    # Both draw the same numbers in the same order; the compiled pass must compose the stages as the torch
+    # ops do (misread, then confuse, then bleed from the confused neighbour).
+    depth, semantic = frames(seed=4)
+    out = []
+    for backend in ("torch", "kernel"):
+        _, labels = corrupt_observation(depth, semantic, only(**knobs), torch.Generator().manual_seed(9),
+                                        backend=backend)
+        out.append(labels)
+    assert torch.equal(out[0], out[1])
+    assert not torch.equal(out[0], semantic)
+
+
 def test_similar_table_matches_the_groups():
     similar = similar_sets()
     for c in range(NUM_CLASSES):

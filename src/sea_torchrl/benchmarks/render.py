@@ -1,8 +1,10 @@
 """Ray caster speed: batched :class:`~sea_torchrl.sim.render.RayCaster` renders vs naive references.
 
-Two references run in the same call: the same caster looped over the envs one at a time (what batching
-buys), and :func:`reference_render`, a brute-force per-pixel 3-D ray marcher (what the column algorithm
-buys). Scenes come from the procedural house generator.
+Three references run in the same call: the same images from the caster's vectorised torch ops (what the
+compiled CPU kernel buys; on CUDA both columns are the torch ops), the caster looped over the envs one at
+a time (what batching buys), and :func:`reference_render`, a brute-force per-pixel 3-D ray marcher (what
+the column algorithm buys). A second table times the label noise, kernel against torch ops. Scenes come
+from the procedural house generator.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING
 from sea_torchrl.sim.render import RayCaster
 from sea_torchrl.sim.scene import Scene, SceneTensors
+from sea_torchrl.sim.segmentation import SegmentationNoise, corrupt_observation
 
 
 def reference_render(
@@ -137,6 +140,7 @@ def run(device: str = "cpu") -> str:
     scenes, scene_idx, pose = _scenes_and_poses(num_scenes=8, n=256, seed=0)
     batch = SceneTensors.stack(scenes, dev)
     caster = RayCaster(camera, batch.resolution, device=dev)
+    torch_ops = RayCaster(camera, batch.resolution, device=dev, backend="torch")
     scene_idx, pose = scene_idx.to(dev), pose.to(dev)
     # The marcher is far slower: time it on two frames on the CPU and compare per frame.
     cpu_batch = batch.to("cpu")
@@ -148,21 +152,31 @@ def run(device: str = "cpu") -> str:
         f"RayCaster, {camera.image_width}x{camera.image_height} images, {batch.resolution} m cells, "
         f"{caster.num_samples} samples per column, device={device}, torch threads={torch.get_num_threads()}",
         "",
-        "| N | ms / render | frames/s | per-env loop ms | batched / loop | batched / per-pixel marcher |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| N | ms / render | frames/s | torch ops ms | vs torch ops | per-env loop ms | batched / loop "
+        "| batched / per-pixel marcher |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for n in (1, 16, 64, 256):
         idx, p = scene_idx[:n], pose[:n]
         batched = _seconds(lambda idx=idx, p=p: caster(batch, idx, p), dev)
+        ops = _seconds(lambda idx=idx, p=p: torch_ops(batch, idx, p), dev)
         loop = _seconds(lambda idx=idx, p=p, n=n: [caster(batch, idx[i : i + 1], p[i : i + 1])
                                                    for i in range(n)], dev)
         rows.append(
-            f"| {n} | {batched * 1e3:.2f} | {n / batched:.0f} | {loop * 1e3:.2f} | {loop / batched:.1f}x | "
-            f"{ref_per_frame * n / batched:.0f}x |"
+            f"| {n} | {batched * 1e3:.2f} | {n / batched:.0f} | {ops * 1e3:.2f} | {ops / batched:.1f}x | "
+            f"{loop * 1e3:.2f} | {loop / batched:.1f}x | {ref_per_frame * n / batched:.0f}x |"
         )
     rows.append("")
     rows.append(f"Per-pixel marcher (forward step {batch.resolution / 4} m): {ref_per_frame * 1e3:.0f} ms "
                 "per frame.")
+    rows += ["", "Label noise (corrupt_observation, default SegmentationNoise) on the same frames:", "",
+             "| N | ms | torch ops ms | vs torch ops |", "|---:|---:|---:|---:|"]
+    noise, gen = SegmentationNoise(), torch.Generator(device=dev).manual_seed(0)
+    for n in (16, 64, 256):
+        frame = caster(batch, scene_idx[:n], pose[:n])
+        fast, ops = (_seconds(lambda f=frame, b=b: corrupt_observation(*f, noise, gen, backend=b), dev)
+                     for b in ("auto", "torch"))
+        rows.append(f"| {n} | {fast * 1e3:.2f} | {ops * 1e3:.2f} | {ops / fast:.1f}x |")
     return "\n".join(rows)
 
 

@@ -40,10 +40,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING, NUM_CLASSES
+from sea_torchrl.sim.backend import check_backend, kernel_threads, use_kernel
 from sea_torchrl.sim.scene import SceneTensors
 
 #: Bit set in a cell's class code when the cell carries a wall decoration (the 41 classes use bits 0..5).
@@ -95,6 +97,7 @@ class _Tables:
     ceil_gain: torch.Tensor  # (1, 1, w) float32: 1 / (cos(alpha_c) step), samples per forward metre
     up: torch.Tensor  # (h,) float32: up_r, the ray's rise per unit forward distance of each row
     column_angle: torch.Tensor  # (w,) float32: alpha_c, radians, positive to the left
+    in_range: torch.Tensor  # (w,) int64: samples within each column's range (the others are at _FAR_CELLS)
     row_shift: torch.Tensor  # () float32: cy + 0.5; floor(cy + 0.5 - x) = ceil(cy - 0.5 - x) off integers
     column: torch.Tensor  # (1, 1, w) float32: c, the column index
     width: torch.Tensor  # () float32: w, the image width
@@ -129,8 +132,12 @@ class RayCaster:
         device: device of the precomputed tables (others are built on first use).
         sample_step: horizontal distance between ray samples, metres, in ``(0, resolution]``; default
             ``resolution``, which never misses a wall one cell thick.
-        block_envs: envs per vectorised block on a CPU (see :data:`CPU_BLOCK_ENVS`); None renders the whole
-            batch at once. CUDA devices always render the whole batch at once.
+        block_envs: envs per vectorised block of the ``torch`` backend on a CPU (see
+            :data:`CPU_BLOCK_ENVS`); None renders the whole batch at once. CUDA devices always render the
+            whole batch at once.
+        backend: one of :data:`~sea_torchrl.sim.backend.BACKENDS`. Both compute the same float32
+            arithmetic and the same images; ``kernel`` stops each column once it is covered and writes each
+            pixel once.
 
     Call args:
         scenes: the scene batch (``P`` scenes of one ``resolution``).
@@ -166,6 +173,7 @@ class RayCaster:
         device: torch.device | str = "cpu",
         sample_step: float | None = None,
         block_envs: int | None = CPU_BLOCK_ENVS,
+        backend: str = "auto",
     ) -> None:
         if not isinstance(camera, Camera):
             raise TypeError(f"camera must be a Camera; got {type(camera).__name__}")
@@ -176,6 +184,7 @@ class RayCaster:
             raise ValueError(f"sample_step must lie in (0, resolution={resolution}] m; got {sample_step}")
         if block_envs is not None and (not isinstance(block_envs, int) or block_envs < 1):
             raise ValueError(f"block_envs must be None or an int >= 1; got {block_envs!r}")
+        self.backend = check_backend(backend)
         self.camera = camera
         self.resolution = float(resolution)
         self.step = step
@@ -212,6 +221,7 @@ class RayCaster:
             row_gain=(-cam.fy / (cos_alpha[None, :] * d[:, None]))[None].float(),
             front=(near_edge[:, None] * cos_alpha[None, :])[None].float(),
             inv_up=(1.0 / up[up < 0])[:, None].float(),
+            in_range=(d[:, None] <= reach[None, :]).sum(0),
             ceil_gain=(1.0 / (cos_alpha * step))[None, None].float(),
             up=up.float(),
             column_angle=torch.atan(left).float(),
@@ -322,6 +332,9 @@ class RayCaster:
         else:
             depth, semantic = self._check_out(out, n, dev)
         depth3 = depth.view(n, cam.image_height, cam.image_width)
+        if use_kernel(self.backend, dev):
+            self._render_kernel(scenes, scene_idx, pose, tables, grids, depth3, semantic)
+            return depth, semantic
         block = n if self.block_envs is None or dev.type != "cpu" else self.block_envs
         for i in range(0, n, block):
             envs = slice(i, min(i + block, n))
@@ -344,6 +357,31 @@ class RayCaster:
         if grids.ceiling_rows:
             self._ceiling(scenes, scene_idx, tables, grids, buf, depth, labels)
         semantic.copy_(labels)
+
+    def _render_kernel(
+        self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor, tables: _Tables,
+        grids: _Grids, depth: torch.Tensor, semantic: torch.Tensor,
+    ) -> None:
+        """Render every env with the compiled column loop (CPU), into ``depth`` and ``semantic`` (n, h, w)."""
+        from sea_torchrl.sim.render_kernel import render_columns  # noqa: PLC0415 - numba loads slowly
+
+        hp, wp = grids.shape
+        phi = pose[:, 2:3] + tables.column_angle
+        start = pose[:, :2] / self.resolution + 1.0
+        rise = scenes.wall_height[scene_idx] - self.camera.mount_height
+        low = tables.inv_up.shape[0]
+        kernel_threads()
+        render_columns(
+            grids.cells.numpy(), grids.cells.view(torch.int32).numpy(), grids.decor_id.numpy(),
+            grids.decor.numpy(), hp, wp, start[:, 1].numpy(), start[:, 0].numpy(),
+            torch.sin(phi).numpy(), torch.cos(phi).numpy(), (scene_idx * (hp * wp)).numpy(),
+            rise.numpy(), tables.sample_cells[0].numpy(), tables.row_gain[0].numpy(),
+            tables.front[0].numpy(), tables.in_range.numpy(), tables.up.numpy(),
+            self.camera.image_height - low,
+            tables.inv_up[:, 0].numpy(), np.float32(tables.row_shift), tables.ceil_gain[0, 0].numpy(),
+            grids.ceiling_rows, np.float32(self.camera.mount_height), np.float32(HEIGHT_TOLERANCE),
+            depth.numpy().transpose(0, 2, 1), semantic.numpy().transpose(0, 2, 1),
+        )
 
     def _check_inputs(self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor) -> int:
         if not isinstance(scenes, SceneTensors):

@@ -39,6 +39,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from sea_torchrl.categories import CLASS_INDEX, NUM_CLASSES
+from sea_torchrl.sim.backend import kernel_threads, use_kernel
 
 #: Groups of classes a segmenter mistakes for one another (one class may sit in several groups; a confused
 #: segment takes a class drawn uniformly from the union of its groups). Chosen from the look-alikes among
@@ -153,6 +154,7 @@ def corrupt_observation(
     noise: SegmentationNoise,
     generator: torch.Generator,
     max_depth: float | None = None,
+    backend: str = "auto",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Segmenter-like noise on a batch of rendered frames (see :class:`SegmentationNoise`).
 
@@ -167,6 +169,9 @@ def corrupt_observation(
         noise: the knobs.
         generator: the source of all randomness, on the inputs' device.
         max_depth: if given, noisy depths beyond it (metres) read 0, as out-of-range readings do.
+        backend: one of :data:`~sea_torchrl.sim.backend.BACKENDS`: the per-pixel label work with torch ops
+            or, on a CPU, in one pass of :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`
+            (the same draws, the same labels).
 
     Returns:
         ``(depth, semantic)`` of the input shapes and dtypes.
@@ -184,13 +189,7 @@ def corrupt_observation(
         raise ValueError(f"max_depth must be None or > 0 metres; got {max_depth}")
     if noise.depth_noise_std > 0:
         depth = _noisy_depth(depth, noise.depth_noise_std, generator, max_depth)
-    labels = semantic
-    if noise.region_prob > 0:
-        labels = _misread_regions(labels, noise.region_prob, noise.region_size, generator)
-    if noise.confusion_prob > 0:
-        labels = _confuse(labels, noise.confusion_prob, generator)
-    if noise.boundary_prob > 0:
-        labels = _bleed(labels, noise.boundary_prob, generator)
+    labels = _corrupt_labels(semantic, noise, generator, backend)
     if noise.flip_prob > 0 or noise.missing_prob > 0:
         if labels is semantic:  # the pixel knobs write in place: never into the caller's tensor
             labels = semantic.clone()
@@ -202,6 +201,50 @@ def corrupt_observation(
         if noise.missing_prob > 0:
             flat.index_fill_(0, bernoulli_positions(flat.numel(), noise.missing_prob, generator), 0)
     return depth, labels
+
+
+def _corrupt_labels(
+    semantic: torch.Tensor, noise: SegmentationNoise, generator: torch.Generator, backend: str
+) -> torch.Tensor:
+    """Region misreads, then confusions, then boundary bleed: draws first (in that order, with torch), then
+    the per-pixel work with torch ops or, on a CPU, in one pass of the compiled kernel."""
+    n, h, w = semantic.shape
+    regions = confusion = bleed = None
+    if noise.region_prob > 0:
+        regions = _draw_regions(semantic, noise.region_prob, noise.region_size, generator)
+    if noise.confusion_prob > 0:
+        confusion = _draw_confusion(n, noise.confusion_prob, generator, semantic.device)
+    if noise.boundary_prob > 0:
+        bleed = _draw_bleed(semantic, noise.boundary_prob, generator)
+    if regions is None and confusion is None and bleed is None:
+        return semantic
+    if use_kernel(backend, semantic.device):
+        from sea_torchrl.sim.segmentation_kernel import corrupt_labels  # noqa: PLC0415 - numba loads slowly
+
+        kernel_threads()
+        # Stand-ins for the inputs of switched-off stages (the kernel never reads them).
+        empty, none = torch.zeros((1, 1, 1), dtype=torch.uint8), torch.zeros((1, 1), dtype=torch.int64)
+        tile, tile_row, tile_col = empty, none, none
+        if regions is not None:
+            offset, tile = regions
+            tile_row, tile_col = _tile_index(offset, noise.region_size, h, w)
+        side, random, threshold = bleed if bleed is not None else (none[0], empty, 0)
+        random = random if random is not None else empty
+        relabel = confusion if confusion is not None else empty[0]
+        out = torch.empty_like(semantic)
+        scratch = torch.empty_like(semantic) if bleed is not None else empty
+        corrupt_labels(semantic.numpy(), tile.numpy(), tile_row.numpy(), tile_col.numpy(), relabel.numpy(),
+                       side.numpy(), random.numpy(), threshold, regions is not None, confusion is not None,
+                       bleed is not None, scratch.numpy(), out.numpy())
+        return out
+    labels = semantic
+    if regions is not None:
+        labels = _misread_regions(labels, *regions, noise.region_size)
+    if confusion is not None:
+        labels = _confuse(labels, confusion)
+    if bleed is not None:
+        labels = _bleed(labels, *bleed)
+    return labels
 
 
 def _check(
@@ -274,41 +317,84 @@ def _noisy_depth(
     return noisy
 
 
-def _confuse(semantic: torch.Tensor, p: float, generator: torch.Generator) -> torch.Tensor:
-    """Each (frame, class) with probability ``p`` relabelled, all its pixels, as one of its look-alikes."""
-    n, dev = semantic.shape[0], semantic.device
+def _draw_confusion(n: int, p: float, generator: torch.Generator, dev: torch.device) -> torch.Tensor:
+    """(n, 41) uint8 per-frame class maps: each class with prob. ``p`` mapped to one of its look-alikes."""
     table, count = SIMILAR_TABLE.to(dev), SIMILAR_COUNT.to(dev)
     hit = torch.rand((n, NUM_CLASSES), generator=generator, device=dev) < p
     pick = (torch.rand((n, NUM_CLASSES), generator=generator, device=dev) * count).long()
     pick = pick.clamp_(max=table.shape[1] - 1)
     lookalike = torch.gather(table.expand(n, -1, -1), 2, pick[..., None])[..., 0]
-    relabel = torch.where(hit & (count > 0), lookalike, torch.arange(NUM_CLASSES, device=dev)).to(torch.uint8)
+    return torch.where(hit & (count > 0), lookalike, torch.arange(NUM_CLASSES, device=dev)).to(torch.uint8)
+
+
+def _confuse(semantic: torch.Tensor, relabel: torch.Tensor) -> torch.Tensor:
+    """Each frame's labels through its class map ``relabel`` (n, 41): a confused class, all its pixels."""
+    n, dev = semantic.shape[0], semantic.device
     # Per-frame class maps applied with one flat lookup: frame i's map starts at i * 41.
     first = torch.arange(n, device=dev, dtype=torch.int32) * NUM_CLASSES
     index = semantic.to(torch.int32) + first[:, None, None]
     return relabel.view(-1).index_select(0, index.view(-1)).view(semantic.shape)
 
 
-def _misread_regions(semantic: torch.Tensor, p: float, size: int, generator: torch.Generator) -> torch.Tensor:
-    """Tiles of ``size`` pixels (grid offset random per frame), each with prob. ``p`` one random class."""
+def _draw_regions(
+    semantic: torch.Tensor, p: float, size: int, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per frame a grid offset (n, 2) int64 in [0, size) and the misread class of each tile (n, rows, cols)
+    uint8, 0 where the tile is read right (each tile misread with prob. ``p`` as a class in 1..40)."""
     n, h, w = semantic.shape
     dev = semantic.device
     rows, cols = (h + size - 2) // size + 1, (w + size - 2) // size + 1  # tiles once the grid is shifted
     offset = torch.randint(size, (n, 2), generator=generator, device=dev)
     hit = torch.rand((n, rows, cols), generator=generator, device=dev) < p
     wrong = torch.randint(1, NUM_CLASSES, (n, rows, cols), generator=generator, device=dev)
-    tile = torch.where(hit, wrong, 0).to(torch.uint8)  # 0 = tile read right
+    return offset, torch.where(hit, wrong, 0).to(torch.uint8)
+
+
+def _tile_index(offset: torch.Tensor, size: int, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The tile row of each pixel row (n, h) and tile column of each pixel column (n, w), int64."""
+    dev = offset.device
+    tile_row = (torch.arange(h, device=dev)[None, :] + offset[:, :1]) // size
+    tile_col = (torch.arange(w, device=dev)[None, :] + offset[:, 1:]) // size
+    return tile_row, tile_col
+
+
+def _misread_regions(
+    semantic: torch.Tensor, offset: torch.Tensor, tile: torch.Tensor, size: int
+) -> torch.Tensor:
+    """Labelled pixels of a misread tile take its class (tiles of ``size`` pixels, grids shifted by
+    ``offset``)."""
+    n, h, w = semantic.shape
+    rows, cols = tile.shape[1:]
     # Pixel -> tile by index arithmetic: one gather from the flat (n, rows, cols) tile labels.
-    tile_row = (torch.arange(h, device=dev)[None, :] + offset[:, :1]) // size  # (n, h)
-    tile_col = (torch.arange(w, device=dev)[None, :] + offset[:, 1:]) // size  # (n, w)
-    base = torch.arange(n, device=dev)[:, None] * (rows * cols) + tile_row * cols  # (n, h)
+    tile_row, tile_col = _tile_index(offset, size, h, w)
+    base = torch.arange(n, device=semantic.device)[:, None] * (rows * cols) + tile_row * cols  # (n, h)
     index = base[:, :, None] + tile_col[:, None, :]  # (n, h, w)
     misread = tile.view(-1)[index.view(-1)].view(n, h, w)
     return torch.where((misread > 0) & (semantic > 0), misread, semantic)
 
 
-def _bleed(semantic: torch.Tensor, p: float, generator: torch.Generator) -> torch.Tensor:
-    """Per frame one random direction; each pixel takes its neighbour's label on that side with prob. p."""
+def _draw_bleed(
+    semantic: torch.Tensor, p: float, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor | None, int]:
+    """Per frame one direction (n,) int64 (0 from the left, 1 right, 2 above, 3 below), one random byte per
+    pixel (n, h, w) uint8 (None when every pixel bleeds) and the threshold (p in steps of 1/256) below
+    which a pixel takes its neighbour's label."""
+    n, h, w = semantic.shape
+    dev = semantic.device
+    side = torch.randint(4, (n,), generator=generator, device=dev)
+    threshold = round(p * 256)
+    if threshold >= 256:
+        return side, None, 256
+    # Random bytes drawn as int64 words (8 pixels per generator call).
+    words = torch.empty(-(-semantic.numel() // 8), dtype=torch.int64, device=dev)
+    random = words.random_(-(2**63), 2**63 - 1, generator=generator).view(torch.uint8)[: semantic.numel()]
+    return side, random.view(n, h, w), threshold
+
+
+def _bleed(
+    semantic: torch.Tensor, side: torch.Tensor, random: torch.Tensor | None, threshold: int
+) -> torch.Tensor:
+    """Each pixel whose byte is below ``threshold`` takes its neighbour's label on its frame's ``side``."""
     n, h, w = semantic.shape
     dev = semantic.device
     # The four neighbour images (the image edge repeats itself): from the left, right, above, below.
@@ -317,15 +403,10 @@ def _bleed(semantic: torch.Tensor, p: float, generator: torch.Generator) -> torc
     shifted[1, :, :, :-1], shifted[1, :, :, -1] = semantic[:, :, 1:], semantic[:, :, -1]
     shifted[2, :, 1:], shifted[2, :, 0] = semantic[:, :-1], semantic[:, 0]
     shifted[3, :, :-1], shifted[3, :, -1] = semantic[:, 1:], semantic[:, -1]
-    side = torch.randint(4, (n,), generator=generator, device=dev)
     neighbour = shifted.view(4 * n, h, w).index_select(0, side * n + torch.arange(n, device=dev))
-    threshold = round(p * 256)  # p in steps of 1/256: one random byte per pixel
-    if threshold >= 256:
+    if random is None:
         return neighbour
-    # Random bytes drawn as int64 words (8 pixels per generator call).
-    words = torch.empty(-(-semantic.numel() // 8), dtype=torch.int64, device=dev)
-    random = words.random_(-(2**63), 2**63 - 1, generator=generator).view(torch.uint8)[: semantic.numel()]
-    take = (random.view(n, h, w) < threshold).view(torch.uint8).neg_()  # 0x00 or 0xff
+    take = (random < threshold).view(torch.uint8).neg_()  # 0x00 or 0xff
     # Branch-free select (torch.where is slow on random masks): semantic ^ ((semantic ^ neighbour) & take).
     return neighbour.bitwise_xor_(semantic).bitwise_and_(take).bitwise_xor_(semantic)
 

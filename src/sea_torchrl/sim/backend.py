@@ -1,0 +1,49 @@
+"""Which implementation a simulator stage runs: vectorised torch ops, or a compiled CPU kernel.
+
+The renderer (:mod:`sea_torchrl.sim.render_kernel`) and the label noise
+(:mod:`sea_torchrl.sim.segmentation_kernel`) each have a numba kernel that computes, on a CPU, exactly
+what their torch ops compute, several times faster: the torch ops make several passes over full-size
+intermediate tensors, the kernels one. The torch ops are the only path on other devices.
+"""
+
+from __future__ import annotations
+
+import torch
+
+#: ``torch`` (vectorised ops, any device), ``kernel`` (the compiled CPU loop), or ``auto`` (``kernel`` on
+#: a CPU, ``torch`` elsewhere).
+BACKENDS: tuple[str, ...] = ("auto", "torch", "kernel")
+
+
+def check_backend(backend: str) -> str:
+    """``backend`` if it is one of :data:`BACKENDS`, else a ValueError naming it."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
+    return backend
+
+
+def use_kernel(backend: str, device: torch.device) -> bool:
+    """Whether ``backend`` runs the compiled kernel for tensors on ``device``.
+
+    Examples:
+        >>> use_kernel("auto", torch.device("cpu")), use_kernel("torch", torch.device("cpu"))
+        (True, False)
+        >>> use_kernel("kernel", torch.device("meta"))
+        Traceback (most recent call last):
+        ...
+        ValueError: backend 'kernel' runs on a CPU only; got tensors on meta
+    """
+    if check_backend(backend) == "torch":
+        return False
+    if device.type == "cpu":
+        return True
+    if backend == "kernel":
+        raise ValueError(f"backend 'kernel' runs on a CPU only; got tensors on {device}")
+    return False
+
+
+def kernel_threads() -> None:
+    """Give numba's kernels as many threads as torch has (``torch.set_num_threads`` governs both)."""
+    import numba  # noqa: PLC0415 - only the kernels need it, and importing it takes a while
+
+    numba.set_num_threads(max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)))

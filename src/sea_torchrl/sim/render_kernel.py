@@ -1,0 +1,151 @@
+"""The ray caster's CPU kernel: one compiled loop per image column, front to back, stopping when covered.
+
+:class:`~sea_torchrl.sim.render.RayCaster` renders with vectorised torch ops on any device; on a CPU
+those ops touch every sample of every column (about 190 per column at 5 m and 3.75 cm cells) and every
+pixel several times, and the render is bound by that memory traffic. This kernel computes the same
+image with the same float32 arithmetic, the way a voxel-space renderer does: march a column's samples
+front to back, keep ``y``, the highest row covered so far (rows covered by the first samples always form
+a suffix ``[y, h)`` of the column, see ``docs/rendering.md``), fill the rows ``[q_k, y)`` that sample
+``k`` newly covers, and stop once the column is covered to its top row. Indoors most columns end at a
+wall a few metres away, so a column costs a few dozen samples instead of all of them, and each pixel is
+written once.
+
+Compiled by numba (``cache=True``: once per machine, a few seconds) and run in parallel over columns on
+``numba``'s threads; :class:`RayCaster` sets their number to torch's before each call.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+#: Bit set in a cell's class code when the cell carries a wall decoration (as in ``render.DECOR_FLAG``).
+_DECOR = 128
+#: The ceiling's class index (``categories.CEILING``), a literal so that the kernel compiles standalone.
+_CEILING = 17
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def render_columns(
+    cells, codes, decor_id, decor, grid_rows, grid_cols, start_row, start_col, sin_phi, cos_phi,
+    scene_base, rise, sample_cells, row_gain, front, in_range, up, low_start, inv_up_low, row_shift,
+    ceil_gain, ceiling_rows, mount, tolerance, depth, labels,
+):  # pragma: no cover - compiled; tested through RayCaster against the torch path
+    """Depth and labels of every pixel, written into ``depth`` and ``labels``, (n, w, h) column-major views
+    of the (n, h, w) images (a column's pixels are then written one after the other).
+
+    ``cells`` (P*(H+2)*(W+2),) float32 and ``codes``, the same memory as int32, are the bordered packed
+    grids of ``render._Grids``; ``decor_id`` and ``decor`` its decorations. Per env ``i``:
+    ``start_row/col`` (n,) float32 grid coordinates of the camera (bordered grid, cells),
+    ``sin_phi/cos_phi`` (n, w) float32 of each column's world angle, ``scene_base`` (n,) int64 offset of
+    the env's bordered scene in ``cells``, ``rise`` (n,) float32 ceiling height above the camera (m).
+    Per column ``c`` and sample ``k``: ``sample_cells``, ``row_gain``, ``front`` (K, w) float32 and
+    ``in_range`` (w,) int64 as in ``render._Tables``. Per row ``r``: ``up`` (h,) float32, and for the rows
+    ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
+    """
+    n, w, h = depth.shape
+    f_h = np.float32(h)
+    zero = np.float32(0.0)
+    half = np.float32(-0.5)
+    max_row = np.float32(grid_rows - 1)
+    max_col = np.float32(grid_cols - 1)
+    for t in numba.prange(n * w):
+        i = t // w
+        c = t - i * w
+        s, co = sin_phi[i, c], cos_phi[i, c]
+        r0, c0, base = start_row[i], start_col[i], scene_base[i]
+        gain = ceil_gain[c]
+        column_depth, column_labels = depth[i, c], labels[i, c]
+        y = h  # rows [y, h) are covered
+        # Ceiling sample of row y - 1, once y is a ceiling row: every uncovered row then sees the ceiling
+        # (if over an interior cell) as soon as the march passes it, whatever lies behind (one check).
+        j_low = np.int64(2**62)
+        if y <= ceiling_rows:
+            j_low = _ceiling_sample(rise[i], up[y - 1], gain, half)
+        settled = False
+        previous = zero
+        k_end = in_range[c]
+        k = 0
+        while k < k_end and y > 0:
+            if not settled and j_low < k:
+                settled = True
+                interior = True
+                for r in range(y):
+                    j = _ceiling_sample(rise[i], up[r], gain, half)
+                    code = _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col)
+                    if code == 0:
+                        interior = False
+                        break
+                if interior:
+                    for r in range(y):
+                        column_depth[r] = rise[i] / up[r]
+                        column_labels[r] = _CEILING
+                    y = 0
+                    break
+            dk = sample_cells[k, c]
+            gr = min(max(_fma(dk, s, r0), zero), max_row)
+            gc = min(max(_fma(dk, co, c0), zero), max_col)
+            cell = base + np.int64(gr) * grid_cols + np.int64(gc)
+            rel = cells[cell]
+            q = min(max(_fma(rel, row_gain[k, c], row_shift), zero), f_h)
+            top_row = np.int64(q)
+            if top_row < y:
+                # Entered through the near face when higher than the sample before, else onto its top.
+                face = front[k, c] if k == 0 or rel - previous > tolerance else zero
+                code = np.int64(codes[cell] & 255)
+                for r in range(top_row, y):
+                    d = face
+                    if r >= low_start:
+                        d = max(d, rel * inv_up_low[r - low_start])
+                    label = code
+                    if r < ceiling_rows:
+                        j = _ceiling_sample(rise[i], up[r], gain, half)
+                        if j < k and _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c,
+                                           max_row, max_col) != 0:
+                            column_depth[r] = rise[i] / up[r]
+                            column_labels[r] = _CEILING
+                            continue
+                    if label >= _DECOR:
+                        row = decor_id[cell]
+                        z = d * up[r] + mount
+                        in_band = decor[row, 0] <= z <= decor[row, 1]
+                        label = np.int64(decor[row, 2]) if in_band else label - _DECOR
+                    column_depth[r] = d
+                    column_labels[r] = label
+                y = top_row
+                if 0 < y <= ceiling_rows:
+                    j_low = _ceiling_sample(rise[i], up[y - 1], gain, half)
+            previous = rel
+            k += 1
+        for r in range(y):  # never hit within range: nothing, or the ceiling
+            column_depth[r] = zero
+            column_labels[r] = 0
+            if r < ceiling_rows:
+                j = _ceiling_sample(rise[i], up[r], gain, half)
+                if j < k_end and _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c,
+                                       max_row, max_col) != 0:
+                    column_depth[r] = rise[i] / up[r]
+                    column_labels[r] = _CEILING
+
+
+@numba.njit(cache=True, inline="always")
+def _fma(a, b, c):
+    """``a * b + c`` in float32 with one rounding, as torch's ``addcmul`` computes it on CPUs (the float64
+    product of two float32 is exact), so that the kernel picks the same cells and rows as the torch path."""
+    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
+
+
+@numba.njit(cache=True, inline="always")
+def _ceiling_sample(rise, up, gain, half):
+    """Index of the first sample whose centre lies at or past the ceiling point of a row (rise / up m)."""
+    return max(np.int64(np.ceil(_fma(rise / up, gain, half))), np.int64(0))
+
+
+@numba.njit(cache=True, inline="always")
+def _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col):
+    """Class code of sample ``j`` of column ``c`` (0 = exterior: no ceiling there)."""
+    zero = np.float32(0.0)
+    dk = sample_cells[j, c]
+    gr = min(max(_fma(dk, s, r0), zero), max_row)
+    gc = min(max(_fma(dk, co, c0), zero), max_col)
+    return codes[base + np.int64(gr) * grid_cols + np.int64(gc)] & 255
