@@ -23,6 +23,7 @@ def test_default_recipe_composes_to_checked_objects():
         ("device=tpu", "'root'", "device"),
         ("env.camera.hfov_deg=200", "'env.camera'", "hfov_deg"),
         ("env.turn_angle_deg=0", "'env'", "turn_angle_deg"),
+        ("env.backend=numba", "'env'", "backend"),
         ("completion.checkpoint=nets.ckpt", "'completion'", "checkpoint"),
     ],
 )

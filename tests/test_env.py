@@ -42,6 +42,16 @@ def test_seeded_rollouts_repeat_exactly(two_rooms, walled_room):
     assert not torch.equal(a["pose"], c["pose"])
 
 
+def test_backend_changes_nothing_but_speed(two_rooms, walled_room):
+    # The CPU kernels and the torch ops draw the same noise and compute the same images.
+    acts = _actions(20, 4, 1)
+    fast = _rollout(_env([two_rooms, walled_room], 4, noise=SegmentationNoise(), seed=3), acts)
+    ops = _rollout(_env([two_rooms, walled_room], 4, noise=SegmentationNoise(), seed=3, backend="torch"), acts)
+    assert (fast == ops).all()
+    with pytest.raises(ValueError, match="backend must be one of"):
+        _env([two_rooms], 1, backend="cuda")
+
+
 def test_reseeding_restarts_the_same_episode(two_rooms):
     env = _env([two_rooms], 3, noise=SegmentationNoise())
     acts = _actions(10, 3, 1)

@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from sea_torchrl.camera import Camera
 from sea_torchrl.mapping.projection import HeightBands
+from sea_torchrl.sim.backend import BACKENDS
 from sea_torchrl.sim.scenes import SPLIT_SEEDS, HouseSpec
 from sea_torchrl.sim.segmentation import SegmentationNoise
 
@@ -50,8 +51,10 @@ class EnvConfig:
     camera: Camera = field(default_factory=Camera)
     house: HouseSpec = field(default_factory=HouseSpec)
     noise: SegmentationNoise = field(default_factory=SegmentationNoise)
+    backend: str = "auto"  # render and label noise: auto (CPU kernels on a CPU), torch (ops only) or kernel
 
     def __post_init__(self) -> None:
+        check(self.backend in BACKENDS, f"backend must be one of {BACKENDS}; got {self.backend!r}")
         check(
             isinstance(self.num_envs, int) and self.num_envs >= 1,
             f"num_envs must be an int >= 1; got {self.num_envs}",

@@ -62,6 +62,7 @@ def make_sim_env(
         agent_radius=e.house.agent_radius,
         step_height=e.house.step_height,
         scene_order=e.scene_order,
+        backend=e.backend,
         seed=cfg.seed,
         device=cfg.device,
     )

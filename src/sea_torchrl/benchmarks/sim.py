@@ -9,6 +9,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import resource
 import time
+from dataclasses import replace
 
 import torch
 
@@ -90,13 +91,18 @@ def _header(cfg: RunConfig, what: str) -> list[str]:
 
 def run(cfg: RunConfig, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 60,
         serial_sizes: tuple[int, ...] = (16, 64)) -> str:
-    """Markdown table of batched env-steps/s at each N, and the SerialEnv ratio where measured."""
-    rows = _header(cfg, "Simulator") + [
-        "| N | ms/step | env-steps/s | peak RSS MB | SerialEnv env-steps/s | batched / serial |",
-        "|---:|---:|---:|---:|---:|---:|",
+    """Markdown table of batched env-steps/s at each N, against the same env with ``env.backend=torch``
+    (render and noise as torch ops, the previous version; the same observations), and the SerialEnv ratio
+    where measured."""
+    rows = _header(cfg, f"Simulator (env.backend={cfg.env.backend})") + [
+        "| N | ms/step | env-steps/s | peak RSS MB | torch ops env-steps/s | vs torch ops | "
+        "SerialEnv env-steps/s | batched / serial |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
+    ops_cfg = replace(cfg, env=replace(cfg.env, backend="torch"))
     for n in sizes:
         batched = measure_isolated(cfg, n, steps, "sim")
+        ops = measure_isolated(ops_cfg, n, steps, "sim")
         serial_cell, ratio_cell = "", ""
         if n in serial_sizes:
             serial = measure_isolated(cfg, n, max(6, steps // 6), "serial")
@@ -104,7 +110,8 @@ def run(cfg: RunConfig, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 
             ratio_cell = f"{batched['env_steps_per_s'] / serial['env_steps_per_s']:.1f}x"
         rows.append(
             f"| {n} | {batched['ms_per_step']:.2f} | {batched['env_steps_per_s']:.0f} | "
-            f"{batched['peak_rss_mb']:.0f} | {serial_cell} | {ratio_cell} |"
+            f"{batched['peak_rss_mb']:.0f} | {ops['env_steps_per_s']:.0f} | "
+            f"{batched['env_steps_per_s'] / ops['env_steps_per_s']:.2f}x | {serial_cell} | {ratio_cell} |"
         )
     return "\n".join(rows)
 

@@ -13,6 +13,7 @@ from torchrl.envs import EnvBase
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.masks import masked_envs, reset_envs
+from sea_torchrl.sim.backend import check_backend
 from sea_torchrl.sim.motion import NUM_ACTIONS, NavigableSampler, is_navigable, step_agents
 from sea_torchrl.sim.render import RayCaster
 from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Scene, SceneTensors
@@ -58,6 +59,8 @@ class IndoorExplorationEnv(EnvBase):
         scene_order: ``"random"`` (a seeded draw per reset) or ``"cycle"`` (env ``i`` starts in scene
             ``i mod P`` and every reset moves it ``N`` scenes on, so a run visits the pool in a fixed order).
         start_pose: (N, 3) or (3,) float32 fixed start pose(s) instead of random ones; must be navigable.
+        backend: how rendering and label noise run, one of :data:`~sea_torchrl.sim.backend.BACKENDS`
+            (``auto``: the compiled kernels on a CPU, torch ops elsewhere; the observations are the same).
         seed: the env's seed (scenes, starts and noise draw from it).
         device: where the state and the observations live.
 
@@ -86,6 +89,7 @@ class IndoorExplorationEnv(EnvBase):
         step_height: float = DEFAULT_STEP_HEIGHT,
         scene_order: str = "random",
         start_pose: torch.Tensor | Sequence[float] | None = None,
+        backend: str = "auto",
         seed: int = 0,
         device: torch.device | str = "cpu",
     ) -> None:
@@ -100,7 +104,9 @@ class IndoorExplorationEnv(EnvBase):
                 f"need forward_step > 0 m, turn_angle_deg in (0, 180), max_steps >= 1; got {forward_step}, "
                 f"{turn_angle_deg}, {max_steps}"
             )
+        check_backend(backend)
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.backend = backend
         self.camera = camera if camera is not None else Camera()
         self.noise = noise if noise is not None else SegmentationNoise()
         self.forward_step = float(forward_step)
@@ -114,7 +120,7 @@ class IndoorExplorationEnv(EnvBase):
                 [s.with_agent(agent_radius, step_height) for s in scenes], self.device
             )
         self._sampler = NavigableSampler(self.scenes.navigable)
-        self._caster = RayCaster(self.camera, self.scenes.resolution, device=self.device)
+        self._caster = RayCaster(self.camera, self.scenes.resolution, device=self.device, backend=backend)
         self._start_pose = self._check_start_pose(start_pose)
 
         n = num_envs
@@ -184,9 +190,8 @@ class IndoorExplorationEnv(EnvBase):
         """Render and corrupt the views of ``envs`` (an index tensor; all when None)."""
         idx = slice(None) if envs is None else envs
         depth, semantic = self._caster(self.scenes, self.scene_idx[idx], self.pose[idx])
-        return corrupt_observation(
-            depth, semantic, self.noise, self._noise_rng, max_depth=self.camera.max_depth
-        )
+        return corrupt_observation(depth, semantic, self.noise, self._noise_rng,
+                                   max_depth=self.camera.max_depth, backend=self.backend)
 
     def _draw_episodes(self, envs: torch.Tensor) -> None:
         """New scene and start pose for the envs indexed by ``envs``."""

@@ -42,6 +42,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING, NUM_CLASSES
@@ -98,6 +99,9 @@ class _Tables:
     up: torch.Tensor  # (h,) float32: up_r, the ray's rise per unit forward distance of each row
     column_angle: torch.Tensor  # (w,) float32: alpha_c, radians, positive to the left
     in_range: torch.Tensor  # (w,) int64: samples within each column's range (the others are at _FAR_CELLS)
+    # sample_cells, row_gain and front as contiguous (3, w, K+1) float32, column by column: the CPU kernel
+    # walks one column's samples in order (1.4x faster than striding through the (K, w) tables).
+    by_column: torch.Tensor
     row_shift: torch.Tensor  # () float32: cy + 0.5; floor(cy + 0.5 - x) = ceil(cy - 0.5 - x) off integers
     column: torch.Tensor  # (1, 1, w) float32: c, the column index
     width: torch.Tensor  # () float32: w, the image width
@@ -216,12 +220,16 @@ class RayCaster:
         sentinel = torch.full((1, cam.image_width), _FAR_CELLS, dtype=torch.float64)
         # Sample 0 contains the camera's own cell: a camera inside a solid cell sees it half a step ahead.
         near_edge = torch.cat([d[:1], d[1:] - 0.5 * step])
+        sample_cells = torch.cat([sample_cells, sentinel]).float()  # (K+1, w)
+        row_gain = (-cam.fy / (cos_alpha[None, :] * d[:, None])).float()  # (K, w)
+        front = (near_edge[:, None] * cos_alpha[None, :]).float()  # (K, w)
         return _Tables(
-            sample_cells=torch.cat([sample_cells, sentinel])[None].float(),
-            row_gain=(-cam.fy / (cos_alpha[None, :] * d[:, None]))[None].float(),
-            front=(near_edge[:, None] * cos_alpha[None, :])[None].float(),
+            sample_cells=sample_cells[None],
+            row_gain=row_gain[None],
+            front=front[None],
             inv_up=(1.0 / up[up < 0])[:, None].float(),
             in_range=(d[:, None] <= reach[None, :]).sum(0),
+            by_column=torch.stack([sample_cells.T, *(F.pad(t.T, (0, 1)) for t in (row_gain, front))]),
             ceil_gain=(1.0 / (cos_alpha * step))[None, None].float(),
             up=up.float(),
             column_angle=torch.atan(left).float(),
@@ -375,8 +383,8 @@ class RayCaster:
             grids.cells.numpy(), grids.cells.view(torch.int32).numpy(), grids.decor_id.numpy(),
             grids.decor.numpy(), hp, wp, start[:, 1].numpy(), start[:, 0].numpy(),
             torch.sin(phi).numpy(), torch.cos(phi).numpy(), (scene_idx * (hp * wp)).numpy(),
-            rise.numpy(), tables.sample_cells[0].numpy(), tables.row_gain[0].numpy(),
-            tables.front[0].numpy(), tables.in_range.numpy(), tables.up.numpy(),
+            rise.numpy(), tables.by_column[0].numpy(), tables.by_column[1].numpy(),
+            tables.by_column[2].numpy(), tables.in_range.numpy(), tables.up.numpy(),
             self.camera.image_height - low,
             tables.inv_up[:, 0].numpy(), np.float32(tables.row_shift), tables.ceil_gain[0, 0].numpy(),
             grids.ceiling_rows, np.float32(self.camera.mount_height), np.float32(HEIGHT_TOLERANCE),

@@ -39,9 +39,9 @@ def render_columns(
     ``start_row/col`` (n,) float32 grid coordinates of the camera (bordered grid, cells),
     ``sin_phi/cos_phi`` (n, w) float32 of each column's world angle, ``scene_base`` (n,) int64 offset of
     the env's bordered scene in ``cells``, ``rise`` (n,) float32 ceiling height above the camera (m).
-    Per column ``c`` and sample ``k``: ``sample_cells``, ``row_gain``, ``front`` (K, w) float32 and
-    ``in_range`` (w,) int64 as in ``render._Tables``. Per row ``r``: ``up`` (h,) float32, and for the rows
-    ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
+    Per column ``c`` and sample ``k``: ``sample_cells[c, k]``, ``row_gain[c, k]``, ``front[c, k]``
+    float32 (``render._Tables.by_column``) and ``in_range`` (w,) int64. Per row ``r``: ``up`` (h,)
+    float32, and for the rows ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
     """
     n, w, h = depth.shape
     f_h = np.float32(h)
@@ -82,16 +82,16 @@ def render_columns(
                         column_labels[r] = _CEILING
                     y = 0
                     break
-            dk = sample_cells[k, c]
+            dk = sample_cells[c, k]
             gr = min(max(_fma(dk, s, r0), zero), max_row)
             gc = min(max(_fma(dk, co, c0), zero), max_col)
             cell = base + np.int64(gr) * grid_cols + np.int64(gc)
             rel = cells[cell]
-            q = min(max(_fma(rel, row_gain[k, c], row_shift), zero), f_h)
+            q = min(max(_fma(rel, row_gain[c, k], row_shift), zero), f_h)
             top_row = np.int64(q)
             if top_row < y:
                 # Entered through the near face when higher than the sample before, else onto its top.
-                face = front[k, c] if k == 0 or rel - previous > tolerance else zero
+                face = front[c, k] if k == 0 or rel - previous > tolerance else zero
                 code = np.int64(codes[cell] & 255)
                 for r in range(top_row, y):
                     d = face
@@ -145,7 +145,7 @@ def _ceiling_sample(rise, up, gain, half):
 def _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col):
     """Class code of sample ``j`` of column ``c`` (0 = exterior: no ceiling there)."""
     zero = np.float32(0.0)
-    dk = sample_cells[j, c]
+    dk = sample_cells[c, j]
     gr = min(max(_fma(dk, s, r0), zero), max_row)
     gc = min(max(_fma(dk, co, c0), zero), max_col)
     return codes[base + np.int64(gr) * grid_cols + np.int64(gc)] & 255

@@ -302,8 +302,9 @@ def bernoulli_positions(n: int, p: float, generator: torch.Generator) -> torch.T
         gaps = torch.empty(count, device=device).geometric_(p, generator=generator).long()
         ends.append(torch.cumsum(gaps, 0) + reached)
         reached = int(ends[-1][-1])
-    where = torch.cat(ends) - 1
-    return where[where < n]
+    where = (ends[0] if len(ends) == 1 else torch.cat(ends)).sub_(1)
+    # Increasing: the successes are a prefix (a cut is cheaper than a boolean mask).
+    return where[: int(torch.searchsorted(where, n))]
 
 
 def _noisy_depth(
