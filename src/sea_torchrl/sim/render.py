@@ -46,7 +46,7 @@ import torch.nn.functional as F
 
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING, NUM_CLASSES
-from sea_torchrl.sim.backend import check_backend, parallel_range, use_kernel
+from sea_torchrl.sim.backend import check_backend, kernel_threads, use_kernel
 from sea_torchrl.sim.scene import SceneTensors
 
 #: Bit set in a cell's class code when the cell carries a wall decoration (the 41 classes use bits 0..5).
@@ -207,7 +207,7 @@ class RayCaster:
         self._tables: dict[torch.device, _Tables] = {}
         self._tables_for(torch.device(device))
         self._grids: _Grids | None = None
-        self._work: dict = {}  # work buffers: per device for the torch path, "kernel" for the CPU kernel
+        self._work: dict[torch.device, dict[str, torch.Tensor]] = {}
 
     # ------------------------------------------------------------------------------------ tables, grids
     def _make_tables(
@@ -378,7 +378,8 @@ class RayCaster:
         start = pose[:, :2] / self.resolution + 1.0
         rise = scenes.wall_height[scene_idx] - self.camera.mount_height
         low = tables.inv_up.shape[0]
-        args = (
+        kernel_threads()
+        render_columns(
             grids.cells.numpy(), grids.cells.view(torch.int32).numpy(), grids.decor_id.numpy(),
             grids.decor.numpy(), hp, wp, start[:, 1].numpy(), start[:, 0].numpy(),
             torch.sin(phi).numpy(), torch.cos(phi).numpy(), (scene_idx * (hp * wp)).numpy(),
@@ -387,18 +388,8 @@ class RayCaster:
             self.camera.image_height - low,
             tables.inv_up[:, 0].numpy(), np.float32(tables.row_shift), tables.ceil_gain[0, 0].numpy(),
             grids.ceiling_rows, np.float32(self.camera.mount_height), np.float32(HEIGHT_TOLERANCE),
-            self._kernel_scratch(pose.shape[0]), depth.numpy().transpose(0, 2, 1),
-            semantic.numpy().transpose(0, 2, 1),
+            depth.numpy().transpose(0, 2, 1), semantic.numpy().transpose(0, 2, 1),
         )
-        width = self.camera.image_width
-        parallel_range(lambda lo, hi: render_columns(lo, hi, *args), pose.shape[0] * width, grain=2 * width)
-
-    def _kernel_scratch(self, n: int) -> np.ndarray:
-        """(n, w, K) uint8 scratch of the CPU kernel, grown as needed and kept."""
-        held = self._work.get("kernel")
-        if held is None or len(held) < n:
-            held = self._work["kernel"] = np.empty((n, self.camera.image_width, self.num_samples), np.uint8)
-        return held[:n]
 
     def _check_inputs(self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor) -> int:
         if not isinstance(scenes, SceneTensors):

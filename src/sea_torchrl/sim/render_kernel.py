@@ -10,8 +10,8 @@ a suffix ``[y, h)`` of the column, see ``docs/rendering.md``), fill the rows ``[
 wall a few metres away, so a column costs a few dozen samples instead of all of them, and each pixel is
 written once.
 
-Compiled by numba (``cache=True``: once per machine, a few seconds); :class:`RayCaster` runs it over
-chunks of columns on as many threads as torch has (:func:`~sea_torchrl.sim.backend.parallel_range`).
+Compiled by numba (``cache=True``: once per machine, a few seconds) and run in parallel over columns on
+``numba``'s threads; :class:`RayCaster` sets their number to torch's before each call.
 """
 
 from __future__ import annotations
@@ -25,15 +25,14 @@ _DECOR = 128
 _CEILING = 17
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(parallel=True, cache=True, nogil=True)
 def render_columns(
-    lo, hi, cells, codes, decor_id, decor, grid_rows, grid_cols, start_row, start_col, sin_phi, cos_phi,
+    cells, codes, decor_id, decor, grid_rows, grid_cols, start_row, start_col, sin_phi, cos_phi,
     scene_base, rise, sample_cells, row_gain, front, in_range, up, low_start, inv_up_low, row_shift,
-    ceil_gain, ceiling_rows, mount, tolerance, seen, depth, labels,
+    ceil_gain, ceiling_rows, mount, tolerance, depth, labels,
 ):  # pragma: no cover - compiled; tested through RayCaster against the torch path
-    """Depth and labels of the pixels of columns ``lo <= i * w + c < hi``, written into ``depth`` and
-    ``labels``, (n, w, h) column-major views of the (n, h, w) images (a column's pixels are then written one
-    after the other).
+    """Depth and labels of every pixel, written into ``depth`` and ``labels``, (n, w, h) column-major views
+    of the (n, h, w) images (a column's pixels are then written one after the other).
 
     ``cells`` (P*(H+2)*(W+2),) float32 and ``codes``, the same memory as int32, are the bordered packed
     grids of ``render._Grids``; ``decor_id`` and ``decor`` its decorations. Per env ``i``:
@@ -43,8 +42,6 @@ def render_columns(
     Per column ``c`` and sample ``k``: ``sample_cells[c, k]``, ``row_gain[c, k]``, ``front[c, k]``
     float32 (``render._Tables.by_column``) and ``in_range`` (w,) int64. Per row ``r``: ``up`` (h,)
     float32, and for the rows ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
-    ``seen`` (n, w, K) uint8 is scratch: the class code of each sample a column marched, which its ceiling
-    tests read back (a ceiling point always lies over a sample the march has passed).
     """
     n, w, h = depth.shape
     f_h = np.float32(h)
@@ -52,13 +49,13 @@ def render_columns(
     half = np.float32(-0.5)
     max_row = np.float32(grid_rows - 1)
     max_col = np.float32(grid_cols - 1)
-    for t in range(lo, hi):
+    for t in numba.prange(n * w):
         i = t // w
         c = t - i * w
         s, co = sin_phi[i, c], cos_phi[i, c]
         r0, c0, base = start_row[i], start_col[i], scene_base[i]
         gain = ceil_gain[c]
-        column_depth, column_labels, column_seen = depth[i, c], labels[i, c], seen[i, c]
+        column_depth, column_labels = depth[i, c], labels[i, c]
         y = h  # rows [y, h) are covered
         # Ceiling sample of row y - 1, once y is a ceiling row: every uncovered row then sees the ceiling
         # (if over an interior cell) as soon as the march passes it, whatever lies behind (one check).
@@ -74,7 +71,9 @@ def render_columns(
                 settled = True
                 interior = True
                 for r in range(y):
-                    if column_seen[_ceiling_sample(rise[i], up[r], gain, half)] == 0:
+                    j = _ceiling_sample(rise[i], up[r], gain, half)
+                    code = _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col)
+                    if code == 0:
                         interior = False
                         break
                 if interior:
@@ -88,13 +87,12 @@ def render_columns(
             gc = min(max(_fma(dk, co, c0), zero), max_col)
             cell = base + np.int64(gr) * grid_cols + np.int64(gc)
             rel = cells[cell]
-            column_seen[k] = codes[cell] & 255
             q = min(max(_fma(rel, row_gain[c, k], row_shift), zero), f_h)
             top_row = np.int64(q)
             if top_row < y:
                 # Entered through the near face when higher than the sample before, else onto its top.
                 face = front[c, k] if k == 0 or rel - previous > tolerance else zero
-                code = np.int64(column_seen[k])
+                code = np.int64(codes[cell] & 255)
                 for r in range(top_row, y):
                     d = face
                     if r >= low_start:
@@ -102,7 +100,8 @@ def render_columns(
                     label = code
                     if r < ceiling_rows:
                         j = _ceiling_sample(rise[i], up[r], gain, half)
-                        if j < k and column_seen[j] != 0:
+                        if j < k and _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c,
+                                           max_row, max_col) != 0:
                             column_depth[r] = rise[i] / up[r]
                             column_labels[r] = _CEILING
                             continue
@@ -123,7 +122,8 @@ def render_columns(
             column_labels[r] = 0
             if r < ceiling_rows:
                 j = _ceiling_sample(rise[i], up[r], gain, half)
-                if j < k_end and column_seen[j] != 0:
+                if j < k_end and _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c,
+                                       max_row, max_col) != 0:
                     column_depth[r] = rise[i] / up[r]
                     column_labels[r] = _CEILING
 
@@ -139,3 +139,13 @@ def _fma(a, b, c):
 def _ceiling_sample(rise, up, gain, half):
     """Index of the first sample whose centre lies at or past the ceiling point of a row (rise / up m)."""
     return max(np.int64(np.ceil(_fma(rise / up, gain, half))), np.int64(0))
+
+
+@numba.njit(cache=True, inline="always")
+def _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col):
+    """Class code of sample ``j`` of column ``c`` (0 = exterior: no ceiling there)."""
+    zero = np.float32(0.0)
+    dk = sample_cells[c, j]
+    gr = min(max(_fma(dk, s, r0), zero), max_row)
+    gc = min(max(_fma(dk, co, c0), zero), max_col)
+    return codes[base + np.int64(gr) * grid_cols + np.int64(gc)] & 255

@@ -39,7 +39,7 @@ from dataclasses import dataclass, fields
 import torch
 
 from sea_torchrl.categories import CLASS_INDEX, NUM_CLASSES
-from sea_torchrl.sim.backend import parallel_range, use_kernel
+from sea_torchrl.sim.backend import kernel_threads, use_kernel
 
 #: Groups of classes a segmenter mistakes for one another (one class may sit in several groups; a confused
 #: segment takes a class drawn uniformly from the union of its groups). Chosen from the look-alikes among
@@ -221,6 +221,7 @@ def _corrupt_labels(
     if use_kernel(backend, semantic.device):
         from sea_torchrl.sim.segmentation_kernel import corrupt_labels  # noqa: PLC0415 - numba loads slowly
 
+        kernel_threads()
         # Stand-ins for the inputs of switched-off stages (the kernel never reads them).
         empty, none = torch.zeros((1, 1, 1), dtype=torch.uint8), torch.zeros((1, 1), dtype=torch.int64)
         tile, tile_row, tile_col = empty, none, none
@@ -232,10 +233,9 @@ def _corrupt_labels(
         relabel = confusion if confusion is not None else empty[0]
         out = torch.empty_like(semantic)
         scratch = torch.empty_like(semantic) if bleed is not None else empty
-        args = (semantic.numpy(), tile.numpy(), tile_row.numpy(), tile_col.numpy(), relabel.numpy(),
-                side.numpy(), random.numpy(), threshold, regions is not None, confusion is not None,
-                bleed is not None, scratch.numpy(), out.numpy())
-        parallel_range(lambda lo, hi: corrupt_labels(lo, hi, *args), n, grain=2)
+        corrupt_labels(semantic.numpy(), tile.numpy(), tile_row.numpy(), tile_col.numpy(), relabel.numpy(),
+                       side.numpy(), random.numpy(), threshold, regions is not None, confusion is not None,
+                       bleed is not None, scratch.numpy(), out.numpy())
         return out
     labels = semantic
     if regions is not None:

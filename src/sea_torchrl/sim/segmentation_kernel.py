@@ -15,13 +15,12 @@ from __future__ import annotations
 import numba
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(parallel=True, cache=True, nogil=True)
 def corrupt_labels(
-    lo, hi, semantic, tile, tile_row, tile_col, relabel, side, random, threshold, use_tiles, use_relabel,
-    use_bleed, scratch, out,
+    semantic, tile, tile_row, tile_col, relabel, side, random, threshold, use_tiles, use_relabel, use_bleed,
+    scratch, out,
 ):  # pragma: no cover - compiled; tested through corrupt_observation against the torch ops
-    """Noisy labels of the frames ``lo <= i < hi`` of ``semantic`` (n, h, w) uint8 into ``out`` (n, h, w)
-    uint8 (frames are independent, so chunks of them can run at once).
+    """Noisy labels of ``semantic`` (n, h, w) uint8 into ``out`` (n, h, w) uint8.
 
     Args (the draws of ``segmentation``): ``tile`` (n, rows, cols) uint8 misread class per tile (0 = read
     right), ``tile_row`` (n, h) and ``tile_col`` (n, w) int64 the tile of each pixel row and column (the
@@ -33,7 +32,7 @@ def corrupt_labels(
     n, h, w = semantic.shape
     first = scratch if use_bleed else out
     # Pass 1, per row: misread tiles, then the frame's class map. Plain loops the compiler vectorises.
-    for t in range(lo * h, hi * h):
+    for t in numba.prange(n * h):
         i = t // h
         r = t - i * h
         src, dst = semantic[i, r], first[i, r]
@@ -51,7 +50,7 @@ def corrupt_labels(
     if not use_bleed:
         return
     # Pass 2, per row: take the neighbour's label on the frame's side where the random byte says so.
-    for t in range(lo * h, hi * h):
+    for t in numba.prange(n * h):
         i = t // h
         r = t - i * h
         s = side[i]
