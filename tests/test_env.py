@@ -45,8 +45,9 @@ def test_seeded_rollouts_repeat_exactly(two_rooms, walled_room):
 def test_backend_changes_nothing_but_speed(two_rooms, walled_room):
     # The CPU kernels and the torch ops draw the same noise and compute the same images.
     acts = _actions(20, 4, 1)
-    fast = _rollout(_env([two_rooms, walled_room], 4, noise=SegmentationNoise(), seed=3), acts)
-    ops = _rollout(_env([two_rooms, walled_room], 4, noise=SegmentationNoise(), seed=3, backend="torch"), acts)
+    scenes, noise = [two_rooms, walled_room], SegmentationNoise()
+    fast = _rollout(_env(scenes, 4, noise=noise, seed=3), acts)
+    ops = _rollout(_env(scenes, 4, noise=noise, seed=3, backend="torch"), acts)
     assert (fast == ops).all()
     with pytest.raises(ValueError, match="backend must be one of"):
         _env([two_rooms], 1, backend="cuda")

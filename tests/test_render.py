@@ -275,9 +275,16 @@ def test_kernel_and_torch_backends_render_the_same_images():
         torch.randint(int(batch.navigable[int(i)].sum()), (1,), generator=gen)] for i in idx])
     pose = torch.cat([(cells.flip(-1).float() + 0.5) * batch.resolution,
                       (torch.rand(48, 1, generator=gen) * 2 - 1) * math.pi], 1)
-    fast = RayCaster(CAM, batch.resolution, backend="kernel")(batch, idx, pose)
     slow = RayCaster(CAM, batch.resolution, backend="torch")(batch, idx, pose)
-    assert torch.equal(fast[0], slow[0]) and torch.equal(fast[1], slow[1])
+    threads = torch.get_num_threads()
+    try:
+        for count in (1, 2):  # the kernel runs on torch's thread count, and leaves it as it was
+            torch.set_num_threads(count)
+            fast = RayCaster(CAM, batch.resolution, backend="kernel")(batch, idx, pose)
+            assert torch.equal(fast[0], slow[0]) and torch.equal(fast[1], slow[1])
+            assert torch.get_num_threads() == count
+    finally:
+        torch.set_num_threads(threads)
     assert {CEILING, WALL, FLOOR} <= set(fast[1].unique().tolist())  # the comparison covers all stages
 
 
