@@ -48,8 +48,9 @@ def kernel_threads() -> None:
     numba's ``omp`` threading layer loads ``libgomp.so.1``, which is torch's own copy once torch is
     imported: the kernels and torch's ops share one OpenMP pool, so neither oversubscribes the other's
     cores (measured on 2 cores stepping 64 envs: about 4,200 env-steps/s, against 2,400 with numba's
-    ``workqueue`` layer or a pool of Python threads, whose threads fight torch's spinning OpenMP workers). Starting
-    numba's pool resets that shared pool's size to ``NUMBA_NUM_THREADS``, so torch's count is put back.
+    ``workqueue`` layer or a pool of Python threads, whose threads fight torch's spinning OpenMP workers).
+    Starting numba's pool resets that shared pool's size to ``NUMBA_NUM_THREADS``, so torch's count is put
+    back.
     """
     import numba  # noqa: PLC0415 - only the kernels need it, and importing it takes a while
 
