@@ -34,6 +34,12 @@ def test_bad_values_name_the_key_and_the_value(override, where, what):
     assert where in message and what in message and override.split("=")[1] in message
 
 
+def test_the_cpu_kernels_are_refused_on_cuda_before_work():
+    with pytest.raises(ValueError, match="env.backend 'kernel' runs on a CPU only; got device 'cuda'"):
+        to_config(_compose("device=cuda", "env.backend=kernel"))
+    assert to_config(_compose("device=cuda")).env.backend == "auto"  # auto runs the torch ops there
+
+
 def test_completion_is_off_by_default_and_takes_a_checkpoint():
     cfg = to_config(_compose())
     assert cfg.completion.enabled is False and cfg.completion.checkpoint == ""

@@ -146,6 +146,10 @@ class RunConfig:
             self.device.split(":")[0] in DEVICES, f"device must be 'cpu' or 'cuda[:K]'; got {self.device!r}"
         )
         check(self.seed >= 0, f"seed must be >= 0; got {self.seed}")
+        check(
+            self.env.backend != "kernel" or self.device == "cpu",
+            f"env.backend 'kernel' runs on a CPU only; got device {self.device!r} (use auto or torch)",
+        )
 
 
 ConfigStore.instance().store(name="run_schema", node=RunConfig)
