@@ -1,17 +1,18 @@
 """The ray caster's CPU kernel: one compiled loop per image column, front to back, stopping when covered.
 
 :class:`~sea_torchrl.sim.render.RayCaster` renders with vectorised torch ops on any device; on a CPU
-those ops touch every sample of every column (about 190 per column at 5 m and 3.75 cm cells) and every
-pixel several times, and the render is bound by that memory traffic. This kernel computes the same
+those ops touch every sample of every column (172 per column at 5 m and 3.75 cm cells) and every pixel
+several times, and the render is bound by that memory traffic. This kernel computes the same
 image with the same float32 arithmetic, the way a voxel-space renderer does: march a column's samples
 front to back, keep ``y``, the highest row covered so far (rows covered by the first samples always form
 a suffix ``[y, h)`` of the column, see ``docs/rendering.md``), fill the rows ``[q_k, y)`` that sample
-``k`` newly covers, and stop once the column is covered to its top row. Indoors most columns end at a
-wall a few metres away, so a column costs a few dozen samples instead of all of them, and each pixel is
-written once.
+``k`` newly covers, and stop once the column is settled: covered to its top row, or left only with
+ceiling rows whose ceiling point the march has passed. Indoors most columns settle at a wall or under
+the ceiling before the end of their range (without the ceiling test a column marched 88 of its 172
+samples on average over generated houses), and each pixel is written once.
 
 Compiled by numba (``cache=True``: once per machine, a few seconds) and run in parallel over columns on
-``numba``'s threads; :class:`RayCaster` sets their number to torch's before each call.
+numba's OpenMP threads, which are torch's (:func:`~sea_torchrl.sim.backend.kernel_threads`).
 """
 
 from __future__ import annotations
