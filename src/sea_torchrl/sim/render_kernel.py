@@ -56,6 +56,7 @@ def render_columns(
         s, co = sin_phi[i, c], cos_phi[i, c]
         r0, c0, base = start_row[i], start_col[i], scene_base[i]
         gain = ceil_gain[c]
+        ray = (r0, c0, s, co, base, grid_cols, max_row, max_col)
         column_depth, column_labels = depth[i, c], labels[i, c]
         y = h  # rows [y, h) are covered
         # Ceiling sample of row y - 1, once y is a ceiling row: every uncovered row then sees the ceiling
@@ -72,9 +73,7 @@ def render_columns(
                 settled = True
                 interior = True
                 for r in range(y):
-                    j = _ceiling_sample(rise[i], up[r], gain, half)
-                    code = _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col)
-                    if code == 0:
+                    if not _sees_ceiling(k, rise[i], up[r], gain, half, ray, c, codes, sample_cells):
                         interior = False
                         break
                 if interior:
@@ -83,10 +82,7 @@ def render_columns(
                         column_labels[r] = _CEILING
                     y = 0
                     break
-            dk = sample_cells[c, k]
-            gr = min(max(_fma(dk, s, r0), zero), max_row)
-            gc = min(max(_fma(dk, co, c0), zero), max_col)
-            cell = base + np.int64(gr) * grid_cols + np.int64(gc)
+            cell = _cell(k, ray, c, sample_cells)
             rel = cells[cell]
             q = min(max(_fma(rel, row_gain[c, k], row_shift), zero), f_h)
             top_row = np.int64(q)
@@ -99,13 +95,11 @@ def render_columns(
                     if r >= low_start:
                         d = max(d, rel * inv_up_low[r - low_start])
                     label = code
-                    if r < ceiling_rows:
-                        j = _ceiling_sample(rise[i], up[r], gain, half)
-                        if j < k and _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c,
-                                           max_row, max_col) != 0:
-                            column_depth[r] = rise[i] / up[r]
-                            column_labels[r] = _CEILING
-                            continue
+                    if r < ceiling_rows and _sees_ceiling(k, rise[i], up[r], gain, half, ray, c, codes,
+                                                          sample_cells):
+                        column_depth[r] = rise[i] / up[r]
+                        column_labels[r] = _CEILING
+                        continue
                     if label >= _DECOR:
                         row = decor_id[cell]
                         z = d * up[r] + mount
@@ -121,12 +115,10 @@ def render_columns(
         for r in range(y):  # never hit within range: nothing, or the ceiling
             column_depth[r] = zero
             column_labels[r] = 0
-            if r < ceiling_rows:
-                j = _ceiling_sample(rise[i], up[r], gain, half)
-                if j < k_end and _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c,
-                                       max_row, max_col) != 0:
-                    column_depth[r] = rise[i] / up[r]
-                    column_labels[r] = _CEILING
+            if r < ceiling_rows and _sees_ceiling(k_end, rise[i], up[r], gain, half, ray, c, codes,
+                                                  sample_cells):
+                column_depth[r] = rise[i] / up[r]
+                column_labels[r] = _CEILING
 
 
 @numba.njit(cache=True, inline="always")
@@ -143,10 +135,20 @@ def _ceiling_sample(rise, up, gain, half):
 
 
 @numba.njit(cache=True, inline="always")
-def _code(codes, base, grid_cols, r0, c0, s, co, sample_cells, j, c, max_row, max_col):
-    """Class code of sample ``j`` of column ``c`` (0 = exterior: no ceiling there)."""
+def _sees_ceiling(hit, rise, up, gain, half, ray, c, codes, sample_cells):
+    """Whether a row of column ``c`` (rising ``up``) meets the ceiling plane ``rise`` m above the camera
+    before its hit sample ``hit``, over an interior cell (class code not 0): the torch path's test."""
+    j = _ceiling_sample(rise, up, gain, half)
+    return j < hit and codes[_cell(j, ray, c, sample_cells)] & 255 != 0
+
+
+@numba.njit(cache=True, inline="always")
+def _cell(k, ray, c, sample_cells):
+    """Flat index in the bordered grids of sample ``k`` of column ``c``: the same float32 steps as
+    ``RayCaster._sample_columns`` (grid coordinates clamped onto the border ring, then truncated)."""
+    r0, c0, s, co, base, grid_cols, max_row, max_col = ray
     zero = np.float32(0.0)
-    dk = sample_cells[c, j]
+    dk = sample_cells[c, k]
     gr = min(max(_fma(dk, s, r0), zero), max_row)
     gc = min(max(_fma(dk, co, c0), zero), max_col)
-    return codes[base + np.int64(gr) * grid_cols + np.int64(gc)] & 255
+    return base + np.int64(gr) * grid_cols + np.int64(gc)
