@@ -233,6 +233,15 @@ def test_bernoulli_positions_are_uniform_and_independent():
     assert torch.equal(bernoulli_positions(10, 1.0, gen), torch.arange(10))
 
 
+def test_bernoulli_gaps_are_the_numbers_geometric_draws():
+    # The inverse-transform gaps must be Tensor.geometric_'s numbers, so that seeds keep their noise.
+    for p in (0.01, 0.02, 0.3):
+        ours, torchs = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+        hits = bernoulli_positions(200_000, p, ours)
+        gaps = torch.empty(hits.numel() + 64).geometric_(p, generator=torchs).long()
+        assert torch.equal(hits, (torch.cumsum(gaps, 0) - 1)[: hits.numel()])
+
+
 def test_bad_knobs_and_inputs_raise():
     with pytest.raises(ValueError, match="confusion_prob"):
         SegmentationNoise(confusion_prob=-0.1)
