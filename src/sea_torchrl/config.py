@@ -21,9 +21,9 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from sea_torchrl.backend import BACKENDS
 from sea_torchrl.camera import Camera
 from sea_torchrl.mapping.projection import HeightBands
-from sea_torchrl.sim.backend import BACKENDS
 from sea_torchrl.sim.scenes import SPLIT_SEEDS, HouseSpec
 from sea_torchrl.sim.segmentation import SegmentationNoise
 

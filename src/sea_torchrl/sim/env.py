@@ -10,10 +10,10 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from sea_torchrl.backend import check_backend
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.masks import masked_envs, reset_envs
-from sea_torchrl.sim.backend import check_backend
 from sea_torchrl.sim.motion import NUM_ACTIONS, NavigableSampler, is_navigable, step_agents
 from sea_torchrl.sim.render import RayCaster
 from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Scene, SceneTensors
@@ -59,7 +59,7 @@ class IndoorExplorationEnv(EnvBase):
         scene_order: ``"random"`` (a seeded draw per reset) or ``"cycle"`` (env ``i`` starts in scene
             ``i mod P`` and every reset moves it ``N`` scenes on, so a run visits the pool in a fixed order).
         start_pose: (N, 3) or (3,) float32 fixed start pose(s) instead of random ones; must be navigable.
-        backend: how rendering and label noise run, one of :data:`~sea_torchrl.sim.backend.BACKENDS`
+        backend: how rendering and label noise run, one of :data:`~sea_torchrl.backend.BACKENDS`
             (``auto``: the compiled kernels on a CPU, torch ops elsewhere; the observations are the same).
         seed: the env's seed (scenes, starts and noise draw from it).
         device: where the state and the observations live.

@@ -44,9 +44,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING, NUM_CLASSES
-from sea_torchrl.sim.backend import check_backend, kernel_threads, use_kernel
 from sea_torchrl.sim.scene import SceneTensors
 
 #: Bit set in a cell's class code when the cell carries a wall decoration (the 41 classes use bits 0..5).
@@ -139,7 +139,7 @@ class RayCaster:
         block_envs: envs per vectorised block of the ``torch`` backend on a CPU (see
             :data:`CPU_BLOCK_ENVS`); None renders the whole batch at once. CUDA devices always render the
             whole batch at once.
-        backend: one of :data:`~sea_torchrl.sim.backend.BACKENDS`. Both compute the same float32
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`. Both compute the same float32
             arithmetic and the same images; ``kernel`` stops each column once it is covered and writes each
             pixel once.
 

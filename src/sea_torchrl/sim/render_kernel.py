@@ -12,7 +12,7 @@ the ceiling before the end of their range (without the ceiling test a column mar
 samples on average over generated houses), and each pixel is written once.
 
 Compiled by numba (``cache=True``: once per machine, a few seconds) and run in parallel over columns on
-numba's OpenMP threads, which are torch's (:func:`~sea_torchrl.sim.backend.kernel_threads`).
+numba's OpenMP threads, which are torch's (:func:`~sea_torchrl.backend.kernel_threads`).
 """
 
 from __future__ import annotations

@@ -38,8 +38,8 @@ from dataclasses import dataclass, fields
 
 import torch
 
+from sea_torchrl.backend import kernel_threads, use_kernel
 from sea_torchrl.categories import CLASS_INDEX, NUM_CLASSES
-from sea_torchrl.sim.backend import kernel_threads, use_kernel
 
 #: Groups of classes a segmenter mistakes for one another (one class may sit in several groups; a confused
 #: segment takes a class drawn uniformly from the union of its groups). Chosen from the look-alikes among
@@ -169,7 +169,7 @@ def corrupt_observation(
         noise: the knobs.
         generator: the source of all randomness, on the inputs' device.
         max_depth: if given, noisy depths beyond it (metres) read 0, as out-of-range readings do.
-        backend: one of :data:`~sea_torchrl.sim.backend.BACKENDS`: the per-pixel label work with torch ops
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the per-pixel label work with torch ops
             or, on a CPU, in one pass of :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`
             (the same draws, the same labels).
 

@@ -1,4 +1,4 @@
-"""Which implementation a simulator stage runs: vectorised torch ops, or a compiled CPU kernel.
+"""Which implementation a pipeline stage runs: vectorised torch ops, or a compiled CPU kernel.
 
 The renderer (:mod:`sea_torchrl.sim.render_kernel`) and the label noise
 (:mod:`sea_torchrl.sim.segmentation_kernel`) each have a numba kernel that computes, on a CPU, exactly
