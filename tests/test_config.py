@@ -23,7 +23,7 @@ def test_default_recipe_composes_to_checked_objects():
         ("device=tpu", "'root'", "device"),
         ("env.camera.hfov_deg=200", "'env.camera'", "hfov_deg"),
         ("env.turn_angle_deg=0", "'env'", "turn_angle_deg"),
-        ("env.backend=numba", "'env'", "backend"),
+        ("backend=numba", "'root'", "backend"),
         ("completion.checkpoint=nets.ckpt", "'completion'", "checkpoint"),
     ],
 )
@@ -35,9 +35,9 @@ def test_bad_values_name_the_key_and_the_value(override, where, what):
 
 
 def test_the_cpu_kernels_are_refused_on_cuda_before_work():
-    with pytest.raises(ValueError, match="env.backend 'kernel' runs on a CPU only; got device 'cuda'"):
-        to_config(_compose("device=cuda", "env.backend=kernel"))
-    assert to_config(_compose("device=cuda")).env.backend == "auto"  # auto runs the torch ops there
+    with pytest.raises(ValueError, match="backend 'kernel' runs on a CPU only; got device 'cuda'"):
+        to_config(_compose("device=cuda", "backend=kernel"))
+    assert to_config(_compose("device=cuda")).backend == "auto"  # auto runs the torch ops there
 
 
 def test_completion_is_off_by_default_and_takes_a_checkpoint():

@@ -195,6 +195,39 @@ def test_bad_inputs_raise_clear_errors():
         fmm_distance(free, goal, max_sweeps=-1)
     with pytest.raises(ValueError, match="tol"):
         fmm_distance(free, goal, tol=-0.1)
+    with pytest.raises(ValueError, match="backend must be one of .* got 'numba'"):
+        fmm_distance(free, goal, backend="numba")
+
+
+def kernel_cases() -> list[tuple[torch.Tensor, torch.Tensor, dict]]:
+    """(free, goal, fmm_distance kwargs) covering the kernel's code paths: 1, 9 and 17 maps (one or two
+    chunks of maps), cold and warm, mazes, odd shapes, the bbox, tol and max_sweeps switches."""
+    free, goal = indoor_maps(17, size=72, goal_distance=25.0, seed=11)
+    maze = torch.from_numpy(np.stack([perfect_maze(8, seed) for seed in range(9)]))
+    gen = torch.Generator().manual_seed(12)
+    thin = torch.rand(9, 5, 23, generator=gen) > 0.3
+    return [
+        (free, goal, {}),
+        (free[:1], goal[:1], {"bbox": False}),
+        (add_obstacles(free, goal, cells=6, maps=9, seed=13), goal, {"init": fmm_distance(free, goal)}),
+        (maze, one_goal(maze.shape, *[(k, 1, 1) for k in range(9)]), {}),
+        (maze, one_goal(maze.shape, *[(k, 15, 15) for k in range(9)]), {"max_sweeps": 3}),
+        (thin, one_goal(thin.shape, *[(k, k % 5, 2 * k) for k in range(9)]), {"tol": 0.05}),
+    ]
+
+
+def test_kernel_equals_torch_ops_bit_for_bit():
+    cases = kernel_cases()
+    threads = torch.get_num_threads()
+    try:
+        for count in (1, 2):  # one chunk of maps per thread: the chunks change nothing
+            torch.set_num_threads(count)
+            for free, goal, kwargs in cases:
+                ops = fmm_distance(free, goal, backend="torch", **kwargs)
+                assert torch.equal(fmm_distance(free, goal, backend="kernel", **kwargs), ops), kwargs
+            assert torch.get_num_threads() == count  # the kernel leaves torch's thread count alone
+    finally:
+        torch.set_num_threads(threads)
 
 
 @pytest.mark.gpu

@@ -51,10 +51,8 @@ class EnvConfig:
     camera: Camera = field(default_factory=Camera)
     house: HouseSpec = field(default_factory=HouseSpec)
     noise: SegmentationNoise = field(default_factory=SegmentationNoise)
-    backend: str = "auto"  # render and label noise: auto (CPU kernels on a CPU), torch (ops only) or kernel
 
     def __post_init__(self) -> None:
-        check(self.backend in BACKENDS, f"backend must be one of {BACKENDS}; got {self.backend!r}")
         check(
             isinstance(self.num_envs, int) and self.num_envs >= 1,
             f"num_envs must be an int >= 1; got {self.num_envs}",
@@ -136,6 +134,9 @@ class RunConfig:
 
     seed: int = 0  # one seed, one result: scenes, starts, noise, networks
     device: str = "cpu"  # cpu or cuda (cuda:K also accepted)
+    # Renderer, label noise, projection and FMM sweeps: auto (their compiled CPU kernels on a CPU, torch ops
+    # elsewhere), torch (ops only) or kernel. The same numbers either way: a speed switch.
+    backend: str = "auto"
     env: EnvConfig = field(default_factory=EnvConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -146,9 +147,10 @@ class RunConfig:
             self.device.split(":")[0] in DEVICES, f"device must be 'cpu' or 'cuda[:K]'; got {self.device!r}"
         )
         check(self.seed >= 0, f"seed must be >= 0; got {self.seed}")
+        check(self.backend in BACKENDS, f"backend must be one of {BACKENDS}; got {self.backend!r}")
         check(
-            self.env.backend != "kernel" or self.device == "cpu",
-            f"env.backend 'kernel' runs on a CPU only; got device {self.device!r} (use auto or torch)",
+            self.backend != "kernel" or self.device == "cpu",
+            f"backend 'kernel' runs on a CPU only; got device {self.device!r} (use auto or torch)",
         )
 
 

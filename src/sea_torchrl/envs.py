@@ -62,7 +62,7 @@ def make_sim_env(
         agent_radius=e.house.agent_radius,
         step_height=e.house.step_height,
         scene_order=e.scene_order,
-        backend=e.backend,
+        backend=cfg.backend,
         seed=cfg.seed,
         device=cfg.device,
     )
@@ -108,6 +108,7 @@ def make_controller(cfg: RunConfig, resolution: float) -> FMMController:
         reach_radius=p.reach_radius,
         period=p.goal_period,
         replan_interval=p.replan_interval,
+        backend=cfg.backend,
     )
 
 

@@ -91,15 +91,15 @@ def _header(cfg: RunConfig, what: str) -> list[str]:
 
 def run(cfg: RunConfig, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 60,
         serial_sizes: tuple[int, ...] = (16, 64)) -> str:
-    """Markdown table of batched env-steps/s at each N, against the same env with ``env.backend=torch``
+    """Markdown table of batched env-steps/s at each N, against the same env with ``backend=torch``
     (render and noise as torch ops, the previous version; the same observations), and the SerialEnv ratio
     where measured."""
-    rows = _header(cfg, f"Simulator (env.backend={cfg.env.backend})") + [
+    rows = _header(cfg, f"Simulator (backend={cfg.backend})") + [
         "| N | ms/step | env-steps/s | peak RSS MB | torch ops env-steps/s | vs torch ops | "
         "SerialEnv env-steps/s | batched / serial |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    ops_cfg = replace(cfg, env=replace(cfg.env, backend="torch"))
+    ops_cfg = replace(cfg, backend="torch")
     for n in sizes:
         batched = measure_isolated(cfg, n, steps, "sim")
         ops = measure_isolated(ops_cfg, n, steps, "sim")

@@ -46,6 +46,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from sea_torchrl.backend import check_backend
 from sea_torchrl.planning.dilate import dilate_disk, disk_offsets
 from sea_torchrl.planning.fmm import fmm_distance
 from sea_torchrl.sim.motion import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, wrap_angle
@@ -452,6 +453,8 @@ class FMMController(TensorDictModuleBase):
         replan_interval: calls between the re-solves that relevant changes wait for; 1 = at once, None =
             only when stuck (see above).
         goal_key, action_key: the keys read and written.
+        backend: who runs the distance fields' sweeps, one of :data:`~sea_torchrl.backend.BACKENDS`
+            (:func:`~sea_torchrl.planning.fmm.fmm_distance`: the same fields either way).
 
     Examples:
         >>> from tensordict import TensorDict
@@ -479,6 +482,7 @@ class FMMController(TensorDictModuleBase):
         replan_interval: int | None = REPLAN_INTERVAL,
         goal_key: str = "goal",
         action_key: str = "action",
+        backend: str = "auto",
     ) -> None:
         for name, value in (("resolution", resolution), ("forward_step", forward_step)):
             if not value > 0:
@@ -495,6 +499,7 @@ class FMMController(TensorDictModuleBase):
             isinstance(replan_interval, bool) or not isinstance(replan_interval, int) or replan_interval < 1
         ):
             raise ValueError(f"replan_interval must be None or an int >= 1 steps, got {replan_interval!r}")
+        self.backend = check_backend(backend)
         super().__init__()
         self.in_keys = [goal_key, "m_obstacle", "agent_local_cell", "agent_cell", "pose", "collision"]
         self.out_keys = [action_key]
@@ -673,7 +678,7 @@ class FMMController(TensorDictModuleBase):
         if not bool(solve.any()):
             return False
         traversible = torch.where(solve[:, None, None], s.free, s.plan_free)
-        s.field.copy_(fmm_distance(traversible, s.goal_mask, init=s.field))
+        s.field.copy_(fmm_distance(traversible, s.goal_mask, init=s.field, backend=self.backend))
         s.plan_free.copy_(traversible)
         self.stats["solves"] += 1
         self.stats["solved_maps"] += int(solve.sum())

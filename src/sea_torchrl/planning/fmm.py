@@ -62,6 +62,8 @@ import math
 
 import torch
 
+from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
+
 #: Finite stand-in for infinity inside the sweeps: ``_BIG - _BIG = 0`` where ``inf - inf`` is NaN, and
 #: ``_BIG + 1 == _BIG`` in float32, so blocked and unreached cells stay exactly ``_BIG``.
 _BIG = 1e30
@@ -77,6 +79,7 @@ def fmm_distance(
     bbox: bool = True,
     max_sweeps: int | None = None,
     tol: float = 0.0,
+    backend: str = "auto",
 ) -> torch.Tensor:
     """Geodesic distance, in cells, from each map's goal cells through its traversible cells.
 
@@ -96,6 +99,9 @@ def fmm_distance(
             the longest shortest path); None sweeps until nothing changes. A capped field is an upper bound.
         tol: a cell lowered by at most ``tol`` cells is not counted as changed, so its neighbours are not
             revisited for it; 0 gives the fixed point of the scheme up to float32 rounding.
+        backend: who runs the sweeps, one of :data:`~sea_torchrl.backend.BACKENDS`: torch ops (any device)
+            or, on a CPU, the compiled loop of :mod:`~sea_torchrl.planning.fmm_kernel`, which computes the
+            same field bit for bit without the per-diagonal dispatch (``auto``: the kernel on a CPU).
 
     Returns:
         (N, H, W) float32 distances in cells, on the input device: 0 on goal cells, ``inf`` on
@@ -104,7 +110,7 @@ def fmm_distance(
     Raises:
         TypeError: a mask is not a bool tensor, or ``init`` is not float32.
         ValueError: the masks are not (N, H, W), shapes or devices differ, ``init`` has negative or NaN
-            values, ``max_sweeps`` < 0 or ``tol`` < 0.
+            values, ``max_sweeps`` < 0, ``tol`` < 0, or ``backend`` is not one of the backends.
 
     Examples:
         >>> import torch
@@ -122,6 +128,7 @@ def fmm_distance(
                 [0., 1., inf, inf, inf]])
     """
     _check_inputs(traversible, goal_mask, init, max_sweeps, tol)
+    kernel = use_kernel(check_backend(backend), traversible.device)
     free = traversible | goal_mask
     field, reached = _start_field(free, goal_mask, init)
     # Unreached free cells next to reached ones may be lowered (cold: the goal's neighbours). Maps with none
@@ -137,7 +144,7 @@ def fmm_distance(
         r0, r1, c0, c1 = _bounding_box((free & ~reached)[maps])
         rows, cols = slice(max(r0 - 1, 0), r1 + 1), slice(max(c0 - 1, 0), c1 + 1)
     sweeper = _Sweeper(free[maps, rows, cols], goal_mask[maps, rows, cols], field[maps, rows, cols], tol)
-    sweeper.solve(seeds[maps, rows, cols].any(0), max_sweeps)
+    sweeper.solve(seeds[maps, rows, cols].any(0), max_sweeps, kernel)
     field[maps, rows, cols] = sweeper.distances()
     return field
 
@@ -297,9 +304,18 @@ class _Sweeper:
             self._update(self._views(fam, k_up, k_up >= first_up, top + 2 - k_up <= first_down))
         return self.changed[1:-1, 1:-1].view(torch.int64).any(-1)
 
-    def solve(self, seeds: torch.Tensor, max_sweeps: int | None) -> None:
+    def solve(self, seeds: torch.Tensor, max_sweeps: int | None, kernel: bool = False) -> None:
         """Sweep, alternating families, from the (H, W) bool ``seeds`` until nothing changes or
-        ``max_sweeps`` sweeps are done."""
+        ``max_sweeps`` sweeps are done; with the compiled loop of :mod:`~sea_torchrl.planning.fmm_kernel`
+        if ``kernel`` (same schedule, same field)."""
+        if kernel:
+            from sea_torchrl.planning.fmm_kernel import sweep_to_fixed_point  # noqa: PLC0415 - numba import
+
+            kernel_threads()
+            chunks = max(1, min(torch.get_num_threads(), self.n // 8))
+            sweep_to_fixed_point(self.u.numpy(), self.p.numpy(), seeds.numpy(),
+                                 -1 if max_sweeps is None else max_sweeps, self.tol, chunks)
+            return
         dirty, fam, count = seeds, 0, 0
         while bool(dirty.any()) and (max_sweeps is None or count < max_sweeps):
             dirty, fam, count = _cross(self.sweep(fam, dirty)), 1 - fam, count + 1
