@@ -65,7 +65,7 @@ def run(cfg: BenchConfig) -> str:
     from sea_torchrl.benchmarks import fmm, planner_episodes
 
     episodes = planner_episodes.run(cfg, sizes=tuple(cfg.planner_sizes), periods=cfg.periods)
-    return fmm.run(cfg.device) + "\n\n" + episodes
+    return fmm.run(cfg.device, backend=cfg.backend) + "\n\n" + episodes
 
 
 @hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="bench", version_base="1.3")

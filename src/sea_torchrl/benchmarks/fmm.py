@@ -128,13 +128,14 @@ def _best_ms(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -
 
 
 def run(device: str = "cpu", n: int = 64, size: int = 128, repeats: int = 5,
-        threads: int | None = None) -> str:
+        threads: int | None = None, backend: str = "auto") -> str:
     """Markdown table: cold and warm ``fmm_distance`` on ``n`` indoor maps vs a loop of scikit-fmm.
 
     Rows: a cold solve; warm re-solves (``init`` = the field before the change) after 5 new obstacle cells
     in every map, after 5 in 8 maps, and with no change; scikit-fmm solves each new map cold, as SemExp
     does. The error columns compare with scikit-fmm (``order=1``) on the cells both reach, and count cells
-    that one side reaches and the other not.
+    that one side reaches and the other not. "torch ops" times the same solves with ``backend="torch"``
+    (on a CPU, ``backend`` otherwise runs the compiled sweeps of :mod:`sea_torchrl.planning.fmm_kernel`).
 
     Args:
         device: where ``fmm_distance`` runs ("cpu", "cuda").
@@ -142,6 +143,7 @@ def run(device: str = "cpu", n: int = 64, size: int = 128, repeats: int = 5,
         size: map side, cells.
         repeats: timed runs per row; the fastest is reported.
         threads: torch intra-op threads for the run (restored after); None keeps the current setting.
+        backend: ``fmm_distance``'s (:data:`~sea_torchrl.backend.BACKENDS`), timed against the torch ops.
 
     Examples:
         >>> print(run(n=2, size=32, repeats=1).splitlines()[2])  # doctest: +ELLIPSIS
@@ -150,12 +152,12 @@ def run(device: str = "cpu", n: int = 64, size: int = 128, repeats: int = 5,
     before = torch.get_num_threads()
     torch.set_num_threads(threads or before)
     try:
-        return _table(torch.device(device), n, size, repeats)
+        return _table(torch.device(device), n, size, repeats, backend)
     finally:
         torch.set_num_threads(before)
 
 
-def _table(dev: torch.device, n: int, size: int, repeats: int) -> str:
+def _table(dev: torch.device, n: int, size: int, repeats: int, backend: str) -> str:
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
     free, goal = indoor_maps(n, size)
     old = fmm_distance(free.to(dev), goal.to(dev))
@@ -169,25 +171,30 @@ def _table(dev: torch.device, n: int, size: int, repeats: int) -> str:
     have_skfmm = importlib.util.find_spec("skfmm") is not None
     lines = [
         f"fmm_distance on {n} indoor {size}x{size} maps, goal about 40 cells away, device={dev}, "
-        f"torch threads={torch.get_num_threads()}, fastest of {repeats}"
+        f"backend={backend}, torch threads={torch.get_num_threads()}, fastest of {repeats}"
         + ("" if have_skfmm else "; scikit-fmm is not installed: no comparison"),
         "",
-        "| case | fmm_distance ms | scikit-fmm loop ms | speed-up | max rel. error | reach mismatches |",
-        "|---|---|---|---|---|---|",
+        "| case | fmm_distance ms | torch ops ms | vs torch ops | scikit-fmm loop ms | speed-up | "
+        "max rel. error | reach mismatches |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     g_dev = goal.to(dev)
     for name, f, init in cases:
         f_dev = f.to(dev)
-        ours = fmm_distance(f_dev, g_dev, init=init).cpu().numpy()
-        t_ours = _best_ms(lambda f_dev=f_dev, init=init: fmm_distance(f_dev, g_dev, init=init), repeats, sync)
+        ours = fmm_distance(f_dev, g_dev, init=init, backend=backend).cpu().numpy()
+        t_ours, t_ops = (
+            _best_ms(lambda f_dev=f_dev, init=init, b=b: fmm_distance(f_dev, g_dev, init=init, backend=b),
+                     repeats, sync)
+            for b in (backend, "torch")
+        )
+        ours_cells = f"| {name} | {t_ours:.1f} | {t_ops:.1f} | {t_ops / t_ours:.2f}x"
         if not have_skfmm:
-            lines.append(f"| {name} | {t_ours:.1f} | n/a | n/a | n/a | n/a |")
+            lines.append(f"{ours_cells} | n/a | n/a | n/a | n/a |")
             continue
         ref = skfmm_distance(f, goal)
         t_ref = _best_ms(lambda f=f: skfmm_distance(f, goal), repeats, lambda: None)
         both = np.isfinite(ref) & np.isfinite(ours)
         err = np.max(np.abs(ours[both] - ref[both]) / np.maximum(ref[both], 1.0), initial=0.0)
         mismatches = int((np.isfinite(ref) != np.isfinite(ours)).sum())
-        lines.append(f"| {name} | {t_ours:.1f} | {t_ref:.1f} | {t_ref / t_ours:.2f}x | {err:.1e} "
-                     f"| {mismatches} |")
+        lines.append(f"{ours_cells} | {t_ref:.1f} | {t_ref / t_ours:.2f}x | {err:.1e} | {mismatches} |")
     return "\n".join(lines)
