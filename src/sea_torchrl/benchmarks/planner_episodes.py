@@ -9,9 +9,10 @@ re-solves after new obstacles); after each call the maps it planned on (its infl
 are recorded. The baseline then solves every recorded map with ``skfmm.distance(..., order=1)``, one call per
 env and step, cold, as SemExp's planner does. "speed-up" compares distance fields with distance fields;
 "controller speed-up" charges ours the whole controller (inflation, collision map, waypoint search) against
-the same scikit-fmm calls alone. The error column checks that the fields the controller plans on (warm
-re-solves included) are exact: its field against scikit-fmm on the map that field was solved for, on the
-cells both reach.
+the same scikit-fmm calls alone. "torch ops" runs the same episodes with ``backend="torch"`` (no compiled
+CPU kernel in any stage), in the same process. The error column checks that the fields the controller plans
+on (warm re-solves included) are exact: its field against scikit-fmm on the map that field was solved for,
+on the cells both reach.
 """
 
 from __future__ import annotations
@@ -129,16 +130,17 @@ def run(cfg: RunConfig, sizes: tuple[int, ...] = (16, 64), periods: int = 4, rep
     lines = [
         f"Planner in nearest-frontier episodes of {cfg.env.split}: {periods} goal periods of "
         f"{cfg.planner.goal_period} steps from reset, replan_interval={cfg.planner.replan_interval}, "
-        f"device={cfg.device}, torch threads={torch.get_num_threads()}"
+        f"device={cfg.device}, backend={cfg.backend}, torch threads={torch.get_num_threads()}"
         + ("" if have_skfmm else "; scikit-fmm is not installed: no comparison"),
         "",
         "| N | planner ms/step | scikit-fmm every step ms/step | speed-up | max rel. error | "
         "fmm_distance calls / step | whole controller ms/step | controller speed-up | "
-        "pipeline env-steps/s | explorer ms/period |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "pipeline env-steps/s | torch ops env-steps/s | vs torch ops | explorer ms/period |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for n in sizes:
         m = measure(cfg, n, periods)
+        ops = measure(replace(cfg, backend="torch"), n, periods)["pipeline_env_steps_per_s"]
         if have_skfmm:
             ref, err = _skfmm_per_step(m["log"], repeats)
             ref_cell, err_cell = f"{ref:.1f}", f"{err:.1e}"
@@ -149,6 +151,7 @@ def run(cfg: RunConfig, sizes: tuple[int, ...] = (16, 64), periods: int = 4, rep
         lines.append(
             f"| {n} | {m['planner_ms_per_step']:.2f} | {ref_cell} | {ratio} | {err_cell} | "
             f"{m['solves'] / m['steps']:.2f} | {m['controller_ms_per_step']:.2f} | {whole} | "
-            f"{m['pipeline_env_steps_per_s']:.0f} | {m['policy_ms_per_period']:.1f} |"
+            f"{m['pipeline_env_steps_per_s']:.0f} | {ops:.0f} | {m['pipeline_env_steps_per_s'] / ops:.2f}x | "
+            f"{m['policy_ms_per_period']:.1f} |"
         )
     return "\n".join(lines)
