@@ -106,11 +106,14 @@ def test_goal_axes_and_round_trip():
     assert torch.equal(goal_to_cell(cell_to_goal(cells, m), m), cells)
 
 
-def test_gather_window_equals_slicing():
+@pytest.mark.parametrize("backend", ["torch", "kernel"])
+def test_gather_window_equals_slicing(backend):
     g = torch.Generator().manual_seed(0)
     src = torch.randint(0, 100, (5, 9, 11), generator=g)
     offset = torch.randint(-6, 8, (5, 2), generator=g)
-    values, inside = gather_window(src, offset, (7, 6))
+    values, inside = gather_window(src, offset, (7, 6), backend)
+    flags = gather_window(src > 50, offset, (7, 6), backend)[0]
+    assert flags.dtype == torch.bool and torch.equal(flags[inside], values[inside] > 50)
     for n in range(5):
         for i in range(7):
             for j in range(6):
@@ -119,6 +122,40 @@ def test_gather_window_equals_slicing():
                 assert bool(inside[n, i, j]) == ok
                 if ok:
                     assert values[n, i, j] == src[n, r, c]
+
+
+def test_short_term_goal_kernel_equals_torch_ops():
+    g = torch.Generator().manual_seed(1)
+    n, m = 64, 40
+    obstacle = torch.rand(n, m, m, generator=g) < 0.03
+    free = ~dilate_disk(obstacle, 1)
+    goal = torch.zeros_like(free)
+    goal[torch.arange(n), torch.randint(m, (n,), generator=g), torch.randint(m, (n,), generator=g)] = True
+    field = fmm_distance(free, goal)
+    pos = torch.rand(n, 2, generator=g) * (m + 6) - 3  # some agents near or past the border
+    offsets = waypoint_offsets(4.0)
+    for escape in (0.0, 2.0, 3.5):
+        ops = short_term_goal(field, free, obstacle, pos, offsets, escape, backend="torch")
+        fast = short_term_goal(field, free, obstacle, pos, offsets, escape, backend="kernel")
+        assert torch.equal(fast[0], ops[0]) and torch.equal(fast[1], ops[1])
+        assert torch.isfinite(ops[1]).sum() > n // 2 and torch.isinf(ops[1]).any()  # both cases covered
+
+
+def test_backend_changes_nothing_in_goal_periods():
+    from sea_torchrl.config import EnvConfig, RunConfig
+    from sea_torchrl.envs import make_env
+    from sea_torchrl.planning.frontier import NearestFrontier
+
+    runs = []
+    for backend in ("torch", "auto"):
+        cfg = RunConfig(env=EnvConfig(num_envs=3, num_scenes=2, max_steps=50), backend=backend)
+        env = make_env(cfg)
+        policy = NearestFrontier(env.base_env.scenes.resolution, seed=0)
+        env.set_seed(0)
+        runs.append(env.rollout(3, policy, break_when_any_done=False))
+    assert (runs[0]["next", "covp"] > 0).all()
+    for key in (("next", "pose"), "goal", ("next", "m_proj"), ("next", "m_obstacle"), ("next", "covp")):
+        assert torch.equal(runs[0][key], runs[1][key]), key
 
 
 @pytest.mark.parametrize("radius", [0, 1, 2, 5])

@@ -42,11 +42,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from sea_torchrl.backend import check_backend
+from sea_torchrl.backend import check_backend, use_kernel
 from sea_torchrl.planning.dilate import dilate_disk, disk_offsets
 from sea_torchrl.planning.fmm import fmm_distance
 from sea_torchrl.sim.motion import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, wrap_angle
@@ -115,14 +116,16 @@ def cell_to_goal(cell: torch.Tensor, size: int) -> torch.Tensor:
 
 
 # ------------------------------------------------------------------------------------------- grid helpers
-def gather_window(src: torch.Tensor, offset: torch.Tensor,
-                  size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+def gather_window(src: torch.Tensor, offset: torch.Tensor, size: tuple[int, int],
+                  backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
     """Per-map patches ``src[n, offset[n, 0] + i, offset[n, 1] + j]`` of a batch, off-grid cells masked.
 
     Args:
         src: (N, H, W) grids of any dtype.
         offset: (N, 2) int64 ``(row, col)`` of each patch's corner in ``src`` (may lie off the grid).
         size: ``(P, Q)`` patch size, cells.
+        backend: torch ops or, on a CPU, the loop of :mod:`~sea_torchrl.planning.controller_kernel` (the
+            same patches; :data:`~sea_torchrl.backend.BACKENDS`).
 
     Returns:
         values (N, P, Q), ``src``'s dtype (the clamped border cell where off-grid), and inside (N, P, Q) bool.
@@ -136,6 +139,13 @@ def gather_window(src: torch.Tensor, offset: torch.Tensor,
     n, h, w = src.shape
     p, q = size
     dev = src.device
+    if use_kernel(backend, dev):
+        from sea_torchrl.planning.controller_kernel import gather_windows  # noqa: PLC0415 - numba import
+
+        out = torch.empty((n, p, q), dtype=src.dtype)
+        inside = torch.empty((n, p, q), dtype=torch.bool)
+        gather_windows(src.contiguous().numpy(), offset.contiguous().numpy(), out.numpy(), inside.numpy())
+        return out, inside
     rows = torch.arange(p, device=dev)[None, :] + offset[:, :1]  # (N, P)
     cols = torch.arange(q, device=dev)[None, :] + offset[:, 1:]  # (N, Q)
     inside = ((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :]
@@ -249,7 +259,8 @@ def waypoint_offsets(radius: float) -> torch.Tensor:
 
 
 def short_term_goal(field: torch.Tensor, free: torch.Tensor, obstacle: torch.Tensor, pos: torch.Tensor,
-                    offsets: torch.Tensor, escape_radius: float) -> tuple[torch.Tensor, torch.Tensor]:
+                    offsets: torch.Tensor, escape_radius: float,
+                    backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
     """The next waypoint: the candidate cell lowest on the distance field that the agent reaches straight.
 
     Candidates are the cells ``floor(pos) + offsets``; one counts if it is free and the segment from ``pos``
@@ -264,6 +275,8 @@ def short_term_goal(field: torch.Tensor, free: torch.Tensor, obstacle: torch.Ten
         pos: (N, 2) float32 continuous ``(row, col)`` of the agents, cells.
         offsets: (K, 2) int64 candidate offsets (a disk of the forward step), including ``(0, 0)``.
         escape_radius: cells.
+        backend: torch ops or, on a CPU, the loop of :mod:`~sea_torchrl.planning.controller_kernel` (the
+            same waypoint; :data:`~sea_torchrl.backend.BACKENDS`).
 
     Returns:
         waypoint (N, 2) float32 ``(row, col)`` of the chosen cell's centre, and its field value (N,) float32
@@ -284,6 +297,14 @@ def short_term_goal(field: torch.Tensor, free: torch.Tensor, obstacle: torch.Ten
     length = (centre - pos[:, None, :]).norm(dim=-1).amax()
     samples = max(2, int(math.ceil(2.0 * float(length))) + 1)
     t = torch.linspace(0.0, 1.0, samples, device=pos.device)
+    rows = torch.arange(n, device=field.device)
+    if use_kernel(backend, field.device):
+        from sea_torchrl.planning.controller_kernel import lowest_reachable  # noqa: PLC0415 - numba import
+
+        best = torch.empty(n, dtype=torch.long)
+        value = lowest_reachable(field.numpy(), free.numpy(), obstacle.numpy(), pos.numpy(), cand.numpy(),
+                                 t.numpy(), np.float32(escape_radius * escape_radius), best.numpy())
+        return centre[rows, best], torch.from_numpy(value)
     ray = (centre - pos[:, None, :])[:, :, None, :]
     pts = pos[:, None, None, :] + t[None, None, :, None] * ray  # (N, K, L, 2) samples, cells
     pt_cells = torch.floor(pts).long()
@@ -295,7 +316,6 @@ def short_term_goal(field: torch.Tensor, free: torch.Tensor, obstacle: torch.Ten
     value, _ = _gather_cells(field, cand)
     value = torch.where(seen & cand_free & cand_inside, value, math.inf)
     best = value.argmin(1)
-    rows = torch.arange(n, device=field.device)
     return centre[rows, best], value[rows, best]
 
 
@@ -391,6 +411,8 @@ class ControllerState:
 
     def clear(self, envs: torch.Tensor) -> None:
         """Forget the episode of the (N,) bool ``envs``: no collision marks, a new goal due."""
+        if not bool(envs.any()):  # most steps: nothing to clear, no pass over the windows
+            return
         e3 = envs[:, None, None]
         self.collision.masked_fill_(e3, False)
         self.obstacle.masked_fill_(e3, False)
@@ -569,7 +591,7 @@ class FMMController(TensorDictModuleBase):
         self._anchor(s, new_goal | off_window, new_goal, crop_corner, goal)
         pos = self._position(pose, agent_cell, s.corner)
         self._mark_collisions(s, td.get("collision").reshape(-1) & ~init, pos, pose[:, 2])
-        window, inside = gather_window(crop, s.corner - crop_corner, (s.size, s.size))
+        window, inside = gather_window(crop, s.corner - crop_corner, (s.size, s.size), self.backend)
         s.obstacle |= window & inside
         anchored = new_goal | off_window
         self._inflate(s, anchored)
@@ -606,7 +628,7 @@ class FMMController(TensorDictModuleBase):
             return
         size = s.size
         shift = crop_corner - s.corner
-        moved, inside = gather_window(s.collision, shift, (size, size))
+        moved, inside = gather_window(s.collision, shift, (size, size), self.backend)
         e2, e3 = envs[:, None], envs[:, None, None]
         s.collision.copy_(torch.where(e3, moved & inside, s.collision))
         s.obstacle.masked_fill_(e3, False)
@@ -661,7 +683,8 @@ class FMMController(TensorDictModuleBase):
     def _waypoint(self, s: ControllerState,
                   pos: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The waypoint (N, 2), its field value (N,) and the agent's own field value (N,), all in cells."""
-        waypoint, value = short_term_goal(s.field, s.free, s.raw, pos, self.offsets, self.dilation + 1.0)
+        waypoint, value = short_term_goal(s.field, s.free, s.raw, pos, self.offsets, self.dilation + 1.0,
+                                          self.backend)
         agent_value, _ = _gather_cells(s.field, torch.floor(pos).long()[:, None, :])
         return waypoint, value, agent_value[:, 0]
 

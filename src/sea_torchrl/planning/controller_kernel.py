@@ -1,0 +1,88 @@
+"""The controller's CPU kernels: window gathers and the waypoint search, as compiled loops.
+
+:class:`~sea_torchrl.planning.controller.FMMController` runs a dozen small torch ops per step on its
+``(N, M, M)`` windows and on its ``(N, K, L)`` waypoint segment samples (about 140 candidate cells times
+15 samples per env); on a CPU each op's dispatch and full-size intermediates cost more than the work.
+These loops compute the same results, bit for bit, in one pass and stop a segment at its first blocked
+sample. They are serial: at these sizes a parallel region's start costs more than it saves.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def gather_windows(src, offset, out, inside):
+    """``out[n, i, j] = src[n, offset[n, 0] + i, offset[n, 1] + j]``, clamped to the grid, and whether the
+    cell lies on it (``controller.gather_window``'s torch ops).
+
+    Args:
+        src: (N, H, W) grids of any dtype.
+        offset: (N, 2) int64 patch corners ``(row, col)``.
+        out: (N, P, Q) of ``src``'s dtype, written.
+        inside: (N, P, Q) bool, written.
+    """
+    n, h, w = src.shape
+    p, q = out.shape[1], out.shape[2]
+    for b in range(n):
+        for i in range(p):
+            r = offset[b, 0] + i
+            row_in = 0 <= r < h
+            r = min(max(r, 0), h - 1)
+            for j in range(q):
+                c = offset[b, 1] + j
+                out[b, i, j] = src[b, r, min(max(c, 0), w - 1)]
+                inside[b, i, j] = row_in and 0 <= c < w
+
+
+@numba.njit(cache=True, nogil=True)
+def lowest_reachable(field, free, obstacle, pos, cand, t, escape2, best):
+    """Per env, the first candidate lowest on ``field`` among those the agent reaches in a straight line
+    (``controller.short_term_goal``'s torch ops); its value, ``inf`` when none counts.
+
+    A candidate counts when it is on the grid and free, and every sample ``pos + t[l] * (centre - pos)`` of
+    the segment to its centre is on the grid and free, or within ``sqrt(escape2)`` of ``pos`` and not a raw
+    obstacle. The float32 operations are the torch path's, one rounding each.
+
+    Args:
+        field: (N, H, W) float32 distances, cells.
+        free, obstacle: (N, H, W) bool, the inflated map's free cells and the raw obstacles.
+        pos: (N, 2) float32 agent ``(row, col)``, cells.
+        cand: (N, K, 2) int64 candidate cells.
+        t: (L,) float32 sample fractions along a segment (``torch.linspace(0, 1, L)``).
+        escape2: float32 squared escape radius, cells^2.
+        best: (N,) int64, written: the chosen candidate's index (0 when none counts, as ``argmin`` of all
+            ``inf``).
+
+    Returns:
+        (N,) float32 the chosen candidates' field values.
+    """
+    n, h, w = field.shape
+    inf, half = np.float32(np.inf), np.float32(0.5)
+    value = np.full(n, inf, np.float32)
+    for b in range(n):
+        pr, pc = pos[b, 0], pos[b, 1]
+        best[b] = 0
+        for k in range(cand.shape[1]):
+            cr, cc = cand[b, k, 0], cand[b, k, 1]
+            if not (0 <= cr < h and 0 <= cc < w and free[b, cr, cc]) or not field[b, cr, cc] < value[b]:
+                continue
+            ray_r, ray_c = (np.float32(cr) + half) - pr, (np.float32(cc) + half) - pc
+            reached = True
+            for s in range(t.shape[0]):
+                sr, sc = pr + t[s] * ray_r, pc + t[s] * ray_c
+                ir, ic = np.int64(np.floor(sr)), np.int64(np.floor(sc))
+                if not (0 <= ir < h and 0 <= ic < w):
+                    reached = False
+                    break
+                if free[b, ir, ic]:
+                    continue
+                dr, dc = sr - pr, sc - pc
+                if not (dr * dr + dc * dc <= escape2) or obstacle[b, ir, ic]:
+                    reached = False
+                    break
+            if reached:
+                value[b], best[b] = field[b, cr, cc], k
+    return value
