@@ -22,6 +22,7 @@ from sea_torchrl.planning.controller import (
     goal_set,
     goal_to_cell,
     heading_action,
+    or_window,
     short_term_goal,
     waypoint_offsets,
 )
@@ -106,14 +107,11 @@ def test_goal_axes_and_round_trip():
     assert torch.equal(goal_to_cell(cell_to_goal(cells, m), m), cells)
 
 
-@pytest.mark.parametrize("backend", ["torch", "kernel"])
-def test_gather_window_equals_slicing(backend):
+def test_gather_window_equals_slicing():
     g = torch.Generator().manual_seed(0)
     src = torch.randint(0, 100, (5, 9, 11), generator=g)
     offset = torch.randint(-6, 8, (5, 2), generator=g)
-    values, inside = gather_window(src, offset, (7, 6), backend)
-    flags = gather_window(src > 50, offset, (7, 6), backend)[0]
-    assert flags.dtype == torch.bool and torch.equal(flags[inside], values[inside] > 50)
+    values, inside = gather_window(src, offset, (7, 6))
     for n in range(5):
         for i in range(7):
             for j in range(6):
@@ -122,6 +120,18 @@ def test_gather_window_equals_slicing(backend):
                 assert bool(inside[n, i, j]) == ok
                 if ok:
                     assert values[n, i, j] == src[n, r, c]
+
+
+@pytest.mark.parametrize("backend", ["torch", "kernel"])
+def test_or_window_adds_the_on_grid_patch(backend):
+    g = torch.Generator().manual_seed(3)
+    src = torch.rand(6, 9, 11, generator=g) < 0.3
+    offset = torch.randint(-8, 10, (6, 2), generator=g)
+    dst = torch.rand(6, 7, 6, generator=g) < 0.2
+    before = dst.clone()
+    or_window(dst, src, offset, backend)
+    window, inside = gather_window(src, offset, (7, 6))
+    assert torch.equal(dst, before | (window & inside)) and (dst & ~before).any()
 
 
 def test_short_term_goal_kernel_equals_torch_ops():

@@ -116,16 +116,14 @@ def cell_to_goal(cell: torch.Tensor, size: int) -> torch.Tensor:
 
 
 # ------------------------------------------------------------------------------------------- grid helpers
-def gather_window(src: torch.Tensor, offset: torch.Tensor, size: tuple[int, int],
-                  backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+def gather_window(src: torch.Tensor, offset: torch.Tensor,
+                  size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-map patches ``src[n, offset[n, 0] + i, offset[n, 1] + j]`` of a batch, off-grid cells masked.
 
     Args:
         src: (N, H, W) grids of any dtype.
         offset: (N, 2) int64 ``(row, col)`` of each patch's corner in ``src`` (may lie off the grid).
         size: ``(P, Q)`` patch size, cells.
-        backend: torch ops or, on a CPU, the loop of :mod:`~sea_torchrl.planning.controller_kernel` (the
-            same patches; :data:`~sea_torchrl.backend.BACKENDS`).
 
     Returns:
         values (N, P, Q), ``src``'s dtype (the clamped border cell where off-grid), and inside (N, P, Q) bool.
@@ -139,19 +137,38 @@ def gather_window(src: torch.Tensor, offset: torch.Tensor, size: tuple[int, int]
     n, h, w = src.shape
     p, q = size
     dev = src.device
-    if use_kernel(backend, dev):
-        from sea_torchrl.planning.controller_kernel import gather_windows  # noqa: PLC0415 - numba import
-
-        out = torch.empty((n, p, q), dtype=src.dtype)
-        inside = torch.empty((n, p, q), dtype=torch.bool)
-        gather_windows(src.contiguous().numpy(), offset.contiguous().numpy(), out.numpy(), inside.numpy())
-        return out, inside
     rows = torch.arange(p, device=dev)[None, :] + offset[:, :1]  # (N, P)
     cols = torch.arange(q, device=dev)[None, :] + offset[:, 1:]  # (N, Q)
     inside = ((rows >= 0) & (rows < h))[:, :, None] & ((cols >= 0) & (cols < w))[:, None, :]
     # Rows, then columns: two gathers of (N, P, W) and (N, P, Q), cheaper than one flat-index gather.
     picked = torch.gather(src, 1, rows.clamp(0, h - 1)[:, :, None].expand(n, p, w))
     return torch.gather(picked, 2, cols.clamp(0, w - 1)[:, None, :].expand(n, p, q)), inside
+
+
+def or_window(dst: torch.Tensor, src: torch.Tensor, offset: torch.Tensor, backend: str = "auto") -> None:
+    """``dst |=`` the patches of ``src`` at ``offset`` (:func:`gather_window`), in place; off-grid cells add
+    nothing.
+
+    Args:
+        dst: (N, P, Q) bool, updated.
+        src: (N, H, W) bool.
+        offset: (N, 2) int64 ``(row, col)`` of each patch's corner in ``src``.
+        backend: torch ops or, on a CPU, the loop of :mod:`~sea_torchrl.planning.controller_kernel` (the
+            same result; :data:`~sea_torchrl.backend.BACKENDS`).
+
+    Examples:
+        >>> dst = torch.zeros(1, 2, 2, dtype=torch.bool)
+        >>> or_window(dst, torch.ones(1, 3, 3, dtype=torch.bool), torch.tensor([[2, 0]]))
+        >>> dst[0].tolist()
+        [[True, True], [False, False]]
+    """
+    if use_kernel(backend, dst.device):
+        from sea_torchrl.planning.controller_kernel import or_windows  # noqa: PLC0415 - numba import
+
+        or_windows(src.contiguous().numpy(), offset.contiguous().numpy(), dst.numpy())
+        return
+    window, inside = gather_window(src, offset, tuple(dst.shape[1:]))
+    dst |= window & inside
 
 
 def _gather_cells(grid: torch.Tensor, cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -591,8 +608,7 @@ class FMMController(TensorDictModuleBase):
         self._anchor(s, new_goal | off_window, new_goal, crop_corner, goal)
         pos = self._position(pose, agent_cell, s.corner)
         self._mark_collisions(s, td.get("collision").reshape(-1) & ~init, pos, pose[:, 2])
-        window, inside = gather_window(crop, s.corner - crop_corner, (s.size, s.size), self.backend)
-        s.obstacle |= window & inside
+        or_window(s.obstacle, crop, s.corner - crop_corner, self.backend)
         anchored = new_goal | off_window
         self._inflate(s, anchored)
         if bool(anchored.any()):
@@ -628,7 +644,7 @@ class FMMController(TensorDictModuleBase):
             return
         size = s.size
         shift = crop_corner - s.corner
-        moved, inside = gather_window(s.collision, shift, (size, size), self.backend)
+        moved, inside = gather_window(s.collision, shift, (size, size))
         e2, e3 = envs[:, None], envs[:, None, None]
         s.collision.copy_(torch.where(e3, moved & inside, s.collision))
         s.obstacle.masked_fill_(e3, False)
@@ -661,11 +677,23 @@ class FMMController(TensorDictModuleBase):
 
     def _inflate(self, s: ControllerState, fresh: torch.Tensor) -> None:
         """Update ``free = ~dilate(obstacle | collision)``: from scratch for the (N,) bool ``fresh`` maps, by
-        stamping the inflation disk on the raw cells that appeared since the last call elsewhere."""
-        raw = s.obstacle | s.collision
+        stamping the inflation disk on the raw cells that appeared since the last call elsewhere (both
+        give ``~dilate(raw)``, as obstacles only accumulate between re-anchorings, which make a map fresh)."""
+        if use_kernel(self.backend, s.raw.device):
+            from sea_torchrl.planning.controller_kernel import stamp_new_obstacles  # noqa: PLC0415 - numba
+
+            stamp_new_obstacles(s.obstacle.numpy(), s.collision.numpy(), s.raw.numpy(), s.free.numpy(),
+                                fresh.numpy(), self.disk.numpy())
+        else:
+            self._stamp_new_obstacles(s, fresh)
         if bool(fresh.any()):
             idx = fresh.nonzero().flatten()
-            s.free[idx] = ~dilate_disk(raw[idx], self.dilation)
+            s.free[idx] = ~dilate_disk(s.raw[idx], self.dilation)
+
+    def _stamp_new_obstacles(self, s: ControllerState, fresh: torch.Tensor) -> None:
+        """``raw = obstacle | collision``; on the maps not ``fresh``, the inflation disk stamped off ``free``
+        around the cells that became raw (a dense dilation of those maps where that is cheaper)."""
+        raw = s.obstacle | s.collision
         grown = (raw & ~s.raw).masked_fill_(fresh[:, None, None], False).nonzero()  # (K, 3) map, row, col
         s.raw.copy_(raw)
         if len(grown) == 0:

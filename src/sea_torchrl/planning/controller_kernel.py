@@ -1,4 +1,4 @@
-"""The controller's CPU kernels: window gathers and the waypoint search, as compiled loops.
+"""The controller's CPU kernels: map window updates, obstacle inflation and the waypoint search as loops.
 
 :class:`~sea_torchrl.planning.controller.FMMController` runs a dozen small torch ops per step on its
 ``(N, M, M)`` windows and on its ``(N, K, L)`` waypoint segment samples (about 140 candidate cells times
@@ -14,27 +14,47 @@ import numpy as np
 
 
 @numba.njit(cache=True, nogil=True)
-def gather_windows(src, offset, out, inside):
-    """``out[n, i, j] = src[n, offset[n, 0] + i, offset[n, 1] + j]``, clamped to the grid, and whether the
-    cell lies on it (``controller.gather_window``'s torch ops).
+def or_windows(src, offset, dst):
+    """``dst[n, i, j] |= src[n, offset[n, 0] + i, offset[n, 1] + j]`` where that cell is on ``src``'s grid
+    (``controller.or_window``'s torch ops).
 
     Args:
-        src: (N, H, W) grids of any dtype.
-        offset: (N, 2) int64 patch corners ``(row, col)``.
-        out: (N, P, Q) of ``src``'s dtype, written.
-        inside: (N, P, Q) bool, written.
+        src: (N, H, W) bool.
+        offset: (N, 2) int64 patch corners ``(row, col)`` in ``src``.
+        dst: (N, P, Q) bool, updated in place.
     """
     n, h, w = src.shape
-    p, q = out.shape[1], out.shape[2]
+    p, q = dst.shape[1], dst.shape[2]
+    for b in range(n):
+        r0, c0 = offset[b, 0], offset[b, 1]
+        for i in range(max(0, -r0), min(p, h - r0)):
+            for j in range(max(0, -c0), min(q, w - c0)):
+                dst[b, i, j] |= src[b, r0 + i, c0 + j]
+
+
+@numba.njit(cache=True, nogil=True)
+def stamp_new_obstacles(obstacle, collision, raw, free, fresh, disk):
+    """``raw = obstacle | collision``, and on the maps not ``fresh`` clear ``free`` in the ``disk`` around
+    every cell that became raw (``FMMController._inflate``'s torch ops).
+
+    Args:
+        obstacle, collision: (N, P, P) bool.
+        raw: (N, P, P) bool, the last inflated ``obstacle | collision``; updated in place.
+        free: (N, P, P) bool, ``~dilate(raw)``; updated in place.
+        fresh: (N,) bool, maps whose ``free`` the caller recomputes from scratch.
+        disk: (D, 2) int64 offsets of the inflation disk.
+    """
+    n, p, q = raw.shape
     for b in range(n):
         for i in range(p):
-            r = offset[b, 0] + i
-            row_in = 0 <= r < h
-            r = min(max(r, 0), h - 1)
             for j in range(q):
-                c = offset[b, 1] + j
-                out[b, i, j] = src[b, r, min(max(c, 0), w - 1)]
-                inside[b, i, j] = row_in and 0 <= c < w
+                now = obstacle[b, i, j] or collision[b, i, j]
+                if now and not raw[b, i, j] and not fresh[b]:
+                    for d in range(disk.shape[0]):
+                        ii, jj = i + disk[d, 0], j + disk[d, 1]
+                        if 0 <= ii < p and 0 <= jj < q:
+                            free[b, ii, jj] = False
+                raw[b, i, j] = now
 
 
 @numba.njit(cache=True, nogil=True)
