@@ -188,3 +188,43 @@ def test_near_floor_marks_the_blind_floor_ahead_as_explored(corridor):
         assert bool(explored[-1][r, c]) == near
     assert (explored[1] >= explored[0]).all()  # only adds to what the images saw
     assert not (mapping.state.labels[0][explored[1] & ~explored[0]] > 0).any()  # explored, never labelled
+
+
+@pytest.mark.parametrize(("n", "map_size"), [(1, SMALL_MAP), (3, 96)])  # 96 cells: windows cross the border
+def test_kernel_backend_maps_as_the_torch_ops(n, map_size):
+    # Generated houses with the default noise, near floor on, a partial reset midway: every output, the
+    # map state, the last fusion and the running metrics agree bit for bit.
+    from sea_torchrl.sim.scenes import load_split
+
+    scenes = load_split("train", 2)
+    runs = []
+    for backend in ("torch", "kernel"):
+        mapping = SemanticMapping(Camera(), scenes[0].resolution, map_size=map_size, local_size=64,
+                                  near_floor=True, backend=backend)
+        sim = IndoorExplorationEnv(scenes, num_envs=n, seed=5)
+        env = TransformedEnv(sim, Compose(mapping, ExplorationMetrics()))
+        gen, steps = torch.Generator().manual_seed(0), []
+        td = env.reset()
+        steps.append(td.clone())
+        for t in range(8):
+            if t == 4:  # reset env 0 only
+                td = env.reset(td.clone().set("_reset", (torch.arange(n) == 0)[:, None]))
+                steps.append(td.clone())
+            td = env.step(td.set("action", torch.randint(3, (n,), generator=gen)))
+            steps.append(td["next"].clone())
+            td = td["next"]
+        frame, fused = mapping.state.last_update
+        runs.append((steps, mapping.state, (frame.cells, frame.keys, frame.corner, *fused)))
+    (torch_steps, torch_state, torch_last), (kernel_steps, kernel_state, kernel_last) = runs
+    keys = ("m_proj", "m_obstacle", "m_explored", "agent_cell", "agent_local_cell", "covp", "ascp")
+    for a, b in zip(torch_steps, kernel_steps, strict=True):
+        assert all(torch.equal(a[k], b[k]) for k in keys)
+    for name in ("labels", "obstacle", "explored", "visited", "origin"):
+        assert torch.equal(getattr(torch_state, name), getattr(kernel_state, name))
+    assert all(torch.equal(a, b) for a, b in zip(torch_last, kernel_last, strict=True))
+    assert (kernel_steps[-1]["covp"] > 0).all()
+
+
+def test_bad_backend_is_refused():
+    with pytest.raises(ValueError, match="'cuda'"):
+        SemanticMapping(Camera(), 0.05, backend="cuda")

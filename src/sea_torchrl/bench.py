@@ -2,10 +2,11 @@
 the same process (or the same command), never as timed tests.
 
 Suites: ``sim`` (batched simulator vs SerialEnv), ``render`` (ray caster vs a naive one), ``mapping``
-(projection and fusion vs naive versions, and sim + mapping vs sim alone), ``planner`` (torch FMM vs a
-scikit-fmm loop, cold and warm; the controller inside nearest-frontier episodes vs scikit-fmm at every step,
-and the whole low-level pipeline's env-steps/s), ``completion`` (completion + confidence nets per goal period
-for each preset, and the pipeline with completion on vs off).
+(projection and fusion vs naive versions; on a CPU each mapping stage's kernel vs its torch ops; sim +
+mapping vs sim alone), ``planner`` (torch FMM vs a scikit-fmm loop, cold and warm; the controller inside
+nearest-frontier episodes vs scikit-fmm at every step, and the whole low-level pipeline's env-steps/s),
+``completion`` (completion + confidence nets per goal period for each preset, and the pipeline with
+completion on vs off).
 """
 
 from __future__ import annotations
@@ -55,9 +56,10 @@ def run(cfg: BenchConfig) -> str:
 
         return render.run(cfg.device)
     if cfg.suite == "mapping":
-        from sea_torchrl.benchmarks import mapping_core, sim
+        from sea_torchrl.benchmarks import mapping_core, mapping_kernels, sim
 
-        return mapping_core.run(cfg.device) + "\n\n" + sim.run_mapping(cfg, steps=cfg.steps)
+        kernels = "\n\n" + mapping_kernels.run(cfg) if cfg.device == "cpu" else ""
+        return mapping_core.run(cfg.device) + kernels + "\n\n" + sim.run_mapping(cfg, steps=cfg.steps)
     if cfg.suite == "completion":
         from sea_torchrl.benchmarks import completion
 

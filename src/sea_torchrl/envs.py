@@ -78,6 +78,7 @@ def make_mapping(cfg: RunConfig, resolution: float, near_floor: bool = False) ->
         local_size=m.local_size,
         bands=m.bands,
         near_floor=near_floor,
+        backend=cfg.backend,
     )
 
 

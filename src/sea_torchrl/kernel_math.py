@@ -9,6 +9,8 @@ not vectorise as well).
 
 from __future__ import annotations
 
+import numba
+import numpy as np
 from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
@@ -24,3 +26,11 @@ def fma32(typingctx, a, b, c):
         return builder.call(cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.f32"), args)
 
     return sig, codegen
+
+
+@numba.njit(cache=True, inline="always")
+def quotient(a, b):  # pragma: no cover - compiled; tested through the kernels against the torch ops
+    """``a // b`` for integers ``0 <= a, b < 2**24`` by a float64 multiply, several times faster than an
+    integer division by a variable: exact, as ``(a + 0.5) / b`` lies at least ``0.5 / b >= 2**-25`` from an
+    integer and the product errs by at most ``2**24 * 2**-52``."""
+    return np.int64((np.float64(a) + 0.5) * (1.0 / np.float64(b)))

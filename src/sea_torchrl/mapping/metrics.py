@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import torch
 
+from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
 from sea_torchrl.mapping.projection import FusedCells, _check_resolution, crop_at
 
 #: How far (in cells) an origin may sit from the scene grid's lines and still count as snapped: float32
@@ -86,6 +87,7 @@ def coverage_deltas(
     corner: torch.Tensor,
     window: int,
     scratch: torch.Tensor | None = None,
+    backend: str = "auto",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Change in known cells and in correctly labelled cells caused by one fusion: incremental CovP / ASCP.
 
@@ -100,6 +102,9 @@ def coverage_deltas(
         corner: (N, 2) int64 map cell of each env's window cell (0, 0).
         window: S, the window side in cells.
         scratch: optional (N * S * S,) int32 work buffer (reused across calls; its content does not matter).
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the torch ops below, or on a CPU the compiled
+            :func:`~sea_torchrl.mapping.metrics_kernel.count_deltas` (the same counts; it needs the targets in
+            env order, as :func:`~sea_torchrl.mapping.projection.fuse_window` lists them).
 
     Returns:
         known: (N,) int64, cells that went from unknown (0) to known.
@@ -114,8 +119,13 @@ def coverage_deltas(
         >>> coverage_deltas(fused, gt, torch.tensor([[0, 0]]), 2)
         (tensor([2]), tensor([0]))
     """
+    check_backend(backend)
     n, height, width = ground_truth.shape
     target = fused.target
+    if scratch is None or scratch.numel() < n * window * window:
+        scratch = torch.empty(n * window * window, dtype=torch.int32, device=target.device)
+    if use_kernel(backend, target.device):
+        return _coverage_deltas_kernel(fused, ground_truth, corner, window, scratch)
     k = target.numel()
     env = torch.div(target, height * width, rounding_mode="floor")
     local = target - env * (height * width)
@@ -123,8 +133,6 @@ def coverage_deltas(
     col = local - row * width
     corner = corner.to(target.device)
     cell = env * (window * window) + (row - corner[env, 0]) * window + (col - corner[env, 1])
-    if scratch is None or scratch.numel() < n * window * window:
-        scratch = torch.empty(n * window * window, dtype=torch.int32, device=target.device)
     order = torch.arange(k, dtype=torch.int32, device=target.device)
     scratch.index_fill_(0, cell, k)
     scratch.scatter_reduce_(0, cell, order, reduce="amin")
@@ -135,6 +143,29 @@ def coverage_deltas(
     gained = (first & real & (fused.after == truth)).long() - (first & real & (fused.before == truth)).long()
     known = torch.zeros(n, dtype=torch.long, device=target.device).index_add_(0, env, became_known.long())
     correct = torch.zeros(n, dtype=torch.long, device=target.device).index_add_(0, env, gained)
+    return known, correct
+
+
+def _coverage_deltas_kernel(
+    fused: FusedCells, ground_truth: torch.Tensor, corner: torch.Tensor, window: int, scratch: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`coverage_deltas` by the compiled :func:`~sea_torchrl.mapping.metrics_kernel.count_deltas`."""
+    from sea_torchrl.mapping.metrics_kernel import count_deltas  # noqa: PLC0415 - numba loads slowly
+
+    n, height, width = ground_truth.shape
+    known, correct = torch.empty(n, dtype=torch.int64), torch.empty(n, dtype=torch.int64)
+    # The kernel marks a byte per window cell: the int32 buffer's first quarter, a quarter of the cache lines.
+    seen = scratch.view(torch.uint8)
+    kernel_threads()
+    ordered = count_deltas(
+        fused.target.contiguous().numpy(), fused.before.contiguous().numpy(),
+        fused.after.contiguous().numpy(), ground_truth.contiguous().view(-1).numpy(),
+        corner.to(torch.int64).contiguous().numpy(), window, height, width, seen.numpy(), known.numpy(),
+        correct.numpy(),
+    )
+    if not ordered:
+        raise ValueError("fused.target must list each env's cells in env order, inside its window, as "
+                         "fuse_window does")
     return known, correct
 
 

@@ -32,12 +32,16 @@ Examples:
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 import torch
 
+from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.geometry import world_to_cell
@@ -298,6 +302,7 @@ def project_frame(
     resolution: float,
     origin: torch.Tensor,
     bands: HeightBands | None = None,
+    backend: str = "auto",
 ) -> FrameProjection:
     """Bin one egocentric frame per env into map-aligned cells around the agent, one label per cell.
 
@@ -324,6 +329,9 @@ def project_frame(
         resolution: metres per map cell.
         origin: (N, 2) float, world ``(x, y)`` metres of the map's corner (the corner of its cell ``(0, 0)``).
         bands: height bands; default ``HeightBands()``.
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the torch ops below, or on a CPU the compiled
+            :func:`~sea_torchrl.mapping.projection_kernel.project_pixels`, which lists the same cells in the
+            same order with the same keys.
 
     Returns:
         :class:`FrameProjection` with windows of side :func:`window_size` ``(camera, resolution)``.
@@ -337,6 +345,7 @@ def project_frame(
         ([[1, 10]], False)
     """
     bands = HeightBands() if bands is None else bands
+    check_backend(backend)
     _check_depth(depth, camera)
     n, _, h, w = depth.shape
     if semantic.ndim == 3:
@@ -352,35 +361,45 @@ def project_frame(
     size = window_size(camera, resolution)
     half = size // 2
     device = depth.device
-    left, up = pixel_ray_slopes(camera, device=device)
+    left, first_row, level_per_metre, camera_level = _ray_tables(
+        dataclasses.astuple(camera), bands.obstacle_low, bands.obstacle_high, device
+    )
 
-    # Rows whose lowest reachable point (at max_depth) is not below obstacle_high keep nothing (counted on the
-    # CPU: no device sync).
-    lowest = camera.mount_height + camera.max_depth * pixel_ray_slopes(camera)[1].clamp(max=0.0)
-    first_row = int((lowest >= bands.obstacle_high).sum())
+    pose = pose.to(device=device, dtype=torch.float32)
+    offset = pose[:, :2] - origin.to(device=device, dtype=torch.float32)  # (N, 2) x, y metres from the corner
+    agent_cell = world_to_cell(offset, resolution)  # (N, 2) row, col
+    # Agent position in window cells (col, row), in [half, half + 1) per axis: every point lands in [0, size).
+    start = offset / resolution - agent_cell.flip(-1) + half  # (N, 2)
+    cos, sin = torch.cos(pose[:, 2:3]), torch.sin(pose[:, 2:3])  # (N, 1)
+    # Cells moved per metre of depth along each column's ray: (forward 1, left l) rotated by theta.
+    step_col = (cos - sin * left) / resolution  # (N, w)
+    step_row = (sin + cos * left) / resolution
+    if use_kernel(backend, device):
+        from sea_torchrl.mapping.projection_kernel import project_pixels  # noqa: PLC0415 - numba loads slowly
+
+        listed = torch.empty(n * (h - first_row) * w, dtype=torch.int64)
+        keys = torch.empty(listed.shape, dtype=torch.int16)
+        kernel_threads()
+        count = project_pixels(
+            depth[:, 0].to(torch.float32).contiguous().numpy(), semantic[:, 0].contiguous().numpy(),
+            first_row, level_per_metre.numpy(), np.float32(camera_level), np.float32(camera.max_depth),
+            np.float32(SURFACE_NUDGE_CELLS * resolution), start.numpy(), step_col.numpy(), step_row.numpy(),
+            size, listed.numpy(), keys.numpy(),
+        )
+        return FrameProjection(cells=listed[:count], keys=keys[:count], corner=agent_cell - half, size=size)
+
     depth = depth[:, :, first_row:].to(torch.float32)
     semantic = semantic[:, :, first_row:]
     points = (h - first_row) * w
-    # Height level (float) = (z - obstacle_low) / step + HEIGHT_LEVELS, with z = mount_height + depth * up.
-    step = (bands.obstacle_high - bands.obstacle_low) / HEIGHT_LEVELS
-    camera_level = (camera.mount_height - bands.obstacle_low) / step + HEIGHT_LEVELS
-    level_per_metre = (up[first_row:] / step).view(1, 1, -1, 1)
+    level_per_metre = level_per_metre.view(1, 1, -1, 1)
     level = torch.addcmul(torch.full((), camera_level, device=device), depth, level_per_metre)
     keep = (depth > 0).logical_and_(depth <= camera.max_depth)  # False for NaN
     keep.logical_and_(level < 2 * HEIGHT_LEVELS)
     # Floor-band points more than HEIGHT_LEVELS - 1 levels below obstacle_low (0.38 m below the floor by
     # default) share level 1; level 0 is left for "no point".
     key = level.clamp_(min=1.0).to(torch.int16).mul_(1 << _CLASS_BITS).add_(semantic).mul_(keep)
-
-    pose = pose.to(device=device, dtype=torch.float32)
-    offset = pose[:, :2] - origin.to(device=device, dtype=torch.float32)  # (N, 2) x, y metres from the corner
-    agent_cell = world_to_cell(offset, resolution)  # (N, 2) row, col
-    # Agent position in window cells, in [half, half + 1) per axis: every point lands in [0, size).
-    start = (offset / resolution - agent_cell.flip(-1) + half).view(n, 2, 1, 1, 1)
-    cos, sin = torch.cos(pose[:, 2]).view(n, 1, 1, 1), torch.sin(pose[:, 2]).view(n, 1, 1, 1)
-    # Cells moved per metre of depth along each column's ray: (forward 1, left l) rotated by theta.
-    step_col = (cos - sin * left) / resolution  # (N, 1, 1, w)
-    step_row = (sin + cos * left) / resolution
+    start = start.view(n, 2, 1, 1, 1)
+    step_col, step_row = step_col.view(n, 1, 1, w), step_row.view(n, 1, 1, w)
     # Dropped points are moved to the camera centre, so that their cell index stays a number (fmin maps NaN
     # to one; a product with the mask is much cheaper than torch.where on CPU), then to window cell (0, 0),
     # which no kept point reaches: there their key 0 changes nothing.
@@ -417,6 +436,7 @@ def fuse_window(
     full_obstacle: torch.Tensor,
     full_explored: torch.Tensor,
     frame: FrameProjection,
+    backend: str = "auto",
 ) -> FusedCells:
     """Write one frame's window into the full maps, in place, touching only the cells the frame observed.
 
@@ -441,6 +461,9 @@ def fuse_window(
         full_obstacle: (N, H, W) bool, contiguous, updated in place.
         full_explored: (N, H, W) bool, contiguous, updated in place.
         frame: from :func:`project_frame` on the same map grid (same ``origin`` and ``resolution``).
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the torch ops below, or on a CPU the compiled
+            :func:`~sea_torchrl.mapping.projection_kernel.fuse_cells` (the same maps and :class:`FusedCells`;
+            it needs ``frame.cells`` in env order, as :class:`FrameProjection` lists them).
 
     Examples:
         >>> labels = torch.zeros(1, 4, 4, dtype=torch.uint8)
@@ -451,6 +474,7 @@ def fuse_window(
         >>> labels[0].tolist(), obstacle.nonzero().tolist(), int(explored.sum())
         ([[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 3, 0]], [[0, 3, 2]], 1)
     """
+    check_backend(backend)
     n, height, width = _check_full_maps(full_labels, full_obstacle, full_explored)
     cells, keys = frame.cells, frame.keys
     if cells.ndim != 1 or keys.shape != cells.shape or (cells.dtype, keys.dtype) != (torch.long, torch.int16):
@@ -461,6 +485,8 @@ def fuse_window(
     _check_cells(frame.corner, "frame.corner", n)
     if cells.device != full_labels.device:
         raise ValueError(f"frame is on {cells.device}, the full maps on {full_labels.device}: use one device")
+    if use_kernel(backend, cells.device):
+        return _fuse_kernel(full_labels, full_obstacle, full_explored, frame)
     # A cell listed twice gets equal writes, so the result is deterministic without a sort.
     target, key = _fuse_targets(frame, height, width)
     full_explored.view(-1).index_fill_(0, target, True)
@@ -470,6 +496,51 @@ def fuse_window(
     after = before * (label == 0) + label  # void keeps the class
     full_labels.put_(target, after)
     return FusedCells(target=target, before=before, after=after)
+
+
+@functools.lru_cache(maxsize=16)
+def _ray_tables(
+    camera_fields: tuple, obstacle_low: float, obstacle_high: float, device: torch.device
+) -> tuple[torch.Tensor, int, torch.Tensor, float]:
+    """What :func:`project_frame` derives from the camera and the bands alone, built once per camera (a
+    dozen small ops a frame otherwise): the columns' left slopes (w,) float32, the first image row that can
+    keep a point, the height levels per metre of depth of the rows from it (h',) float32, and the camera's
+    height level."""
+    camera = Camera(*camera_fields)  # keyed by its fields: a mutable dataclass is unhashable
+    left, up = pixel_ray_slopes(camera, device=device)
+    # Rows whose lowest reachable point (at max_depth) is not below obstacle_high keep nothing (counted on the
+    # CPU: no device sync).
+    lowest = camera.mount_height + camera.max_depth * pixel_ray_slopes(camera)[1].clamp(max=0.0)
+    first_row = int((lowest >= obstacle_high).sum())
+    # Height level (float) = (z - obstacle_low) / step + HEIGHT_LEVELS, with z = mount_height + depth * up.
+    step = (obstacle_high - obstacle_low) / HEIGHT_LEVELS
+    camera_level = (camera.mount_height - obstacle_low) / step + HEIGHT_LEVELS
+    return left, first_row, up[first_row:] / step, camera_level
+
+
+def _fuse_kernel(
+    full_labels: torch.Tensor,
+    full_obstacle: torch.Tensor,
+    full_explored: torch.Tensor,
+    frame: FrameProjection,
+) -> FusedCells:
+    """:func:`fuse_window` by the compiled :func:`~sea_torchrl.mapping.projection_kernel.fuse_cells`."""
+    from sea_torchrl.mapping.projection_kernel import fuse_cells  # noqa: PLC0415 - numba loads slowly
+
+    _, height, width = full_labels.shape
+    k = frame.cells.numel()
+    target = torch.empty(k, dtype=torch.int64)
+    before, after = torch.empty(k, dtype=torch.uint8), torch.empty(k, dtype=torch.uint8)
+    kernel_threads()
+    count = fuse_cells(
+        frame.cells.contiguous().numpy(), frame.keys.contiguous().numpy(),
+        frame.corner.to(torch.int64).contiguous().numpy(), frame.size, height, width,
+        full_labels.view(-1).numpy(), full_obstacle.view(-1).numpy(), full_explored.view(-1).numpy(),
+        target.numpy(), before.numpy(), after.numpy(),
+    )
+    if count < 0:
+        raise ValueError("frame.cells must list each env's window cells in env order, as project_frame does")
+    return FusedCells(target=target[:count], before=before[:count], after=after[:count])
 
 
 def _fuse_targets(frame: FrameProjection, height: int, width: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -546,18 +617,9 @@ def near_floor_cells(
     _check_depth(depth, camera)
     n = depth.shape[0]
     device = depth.device
-    # Neighbouring columns' rays lie closer together than a cell over this short range: take every
-    # ``stride``-th column so that neighbouring kept rays stay at most a cell apart at ``reach`` (a cell a
-    # ray pair straddles is filled from the next pose).
-    spacing = reach / camera.fx  # metres between neighbouring columns' rays at the far end
-    stride = max(1, int(resolution / spacing))
-    left = pixel_ray_slopes(camera, device=device)[0][::stride]
-    bottom = depth[:, 0, -1, ::stride].to(
-        torch.float32
-    )  # (N, w') forward metres of each column's lowest pixel
+    left, bottom, forward = _near_floor_rays(depth, camera, resolution, reach)
+    k = forward.shape[0]
     free = torch.where(bottom > 0, bottom, torch.full((), reach, device=device)).clamp(max=reach)
-    k = max(1, math.ceil(reach / resolution))
-    forward = (torch.arange(k, device=device, dtype=torch.float32) + 0.5) * (reach / k)  # (K,)
     valid = forward.view(1, 1, k) < free[:, :, None]  # (N, w, K)
     pose = pose.to(device=device, dtype=torch.float32)
     cos, sin = torch.cos(pose[:, 2]).view(n, 1, 1), torch.sin(pose[:, 2]).view(n, 1, 1)
@@ -567,6 +629,94 @@ def near_floor_cells(
     xy = torch.stack((x, y), -1) - origin.to(device=device, dtype=torch.float32).view(n, 1, 1, 2)
     cells = world_to_cell(xy, resolution).view(n, -1, 2)
     return cells, valid.view(n, -1)
+
+
+def mark_near_floor(
+    full_explored: torch.Tensor,
+    depth: torch.Tensor,
+    pose: torch.Tensor,
+    camera: Camera,
+    resolution: float,
+    origin: torch.Tensor,
+    reach: float,
+    envs: torch.Tensor | None = None,
+    backend: str = "auto",
+) -> None:
+    """Mark explored, in place, the free floor of :func:`near_floor_cells` that lies on the maps.
+
+    Args:
+        full_explored: (E, F, F) bool, contiguous, the maps updated in place.
+        depth, pose, camera, resolution, origin, reach: as :func:`near_floor_cells`, for N envs.
+        envs: (N,) int64 distinct maps of ``full_explored`` the envs write, in ``[0, E)``; default ``0..N-1``.
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the torch ops below, or on a CPU the compiled
+            :func:`~sea_torchrl.mapping.projection_kernel.mark_floor_samples` (the same cells).
+
+    Examples:
+        >>> cam = Camera(image_width=2, image_height=2, hfov_deg=90.0, max_depth=3.0)
+        >>> explored = torch.zeros(1, 20, 20, dtype=torch.bool)
+        >>> depth = torch.tensor([[[[0.0, 0.0], [0.0, 0.2]]]])
+        >>> pose = torch.tensor([[1.02, 1.02, 0.0]])
+        >>> mark_near_floor(explored, depth, pose, cam, 0.1, torch.zeros(1, 2), reach=0.3)
+        >>> explored[0].nonzero().tolist()   # the samples of near_floor_cells' example
+        [[9, 10], [9, 11], [10, 10], [10, 11], [11, 12]]
+    """
+    check_backend(backend)
+    if full_explored.ndim != 3 or full_explored.shape[1] != full_explored.shape[2] or (
+        full_explored.dtype != torch.bool or not full_explored.is_contiguous()
+    ):
+        shape, dtype = tuple(full_explored.shape), full_explored.dtype
+        raise ValueError(f"full_explored must be contiguous (E, F, F) bool; got {shape} {dtype}")
+    f = full_explored.shape[-1]
+    env = torch.arange(depth.shape[0], device=depth.device) if envs is None else envs
+    # Samples off the free floor or off the map write the agent's own cell instead (free: it stands there).
+    agent = world_to_cell(pose[:, :2] - origin, resolution).clamp(0, f - 1)
+    if use_kernel(backend, full_explored.device):
+        from sea_torchrl.mapping.projection_kernel import mark_floor_samples  # noqa: PLC0415 - numba loads slowly
+
+        _check_depth(depth, camera)
+        left, bottom, forward = _near_floor_rays(depth, camera, resolution, reach)
+        pose = pose.to(torch.float32)
+        kernel_threads()
+        mark_floor_samples(
+            bottom.contiguous().numpy(), np.float32(reach), forward.numpy(), left.contiguous().numpy(),
+            torch.cos(pose[:, 2]).numpy(), torch.sin(pose[:, 2]).numpy(), pose[:, :2].contiguous().numpy(),
+            origin.to(torch.float32).contiguous().numpy(), np.float32(resolution), agent.numpy(),
+            env.contiguous().numpy(), full_explored.numpy(),
+        )
+        return
+    cells, valid = near_floor_cells(depth, pose, camera, resolution, origin, reach)
+    valid &= ((cells >= 0) & (cells < f)).all(-1)
+    # No compaction: invalid samples are written onto the agent's cell.
+    cells = torch.where(valid[..., None], cells, agent[:, None, :])
+    flat = (env[:, None] * f + cells[..., 0]) * f + cells[..., 1]
+    full_explored.view(-1).index_fill_(0, flat.view(-1), True)
+
+
+def _near_floor_rays(
+    depth: torch.Tensor, camera: Camera, resolution: float, reach: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The rays :func:`near_floor_cells` follows: left slope (w',) float32 of each kept column, forward metres
+    (N, w') float32 of its lowest pixel (0 = no return), and forward metres (K,) float32 of each sample."""
+    left, stride, forward = _near_floor_tables(dataclasses.astuple(camera), resolution, reach, depth.device)
+    return left, depth[:, 0, -1, ::stride].to(torch.float32), forward
+
+
+@functools.lru_cache(maxsize=16)
+def _near_floor_tables(
+    camera_fields: tuple, resolution: float, reach: float, device: torch.device
+) -> tuple[torch.Tensor, int, torch.Tensor]:
+    """What :func:`_near_floor_rays` derives from the camera alone, built once per camera: the kept columns'
+    left slopes (w',) float32, the column stride, and the samples' forward metres (K,) float32."""
+    camera = Camera(*camera_fields)
+    # Neighbouring columns' rays lie closer together than a cell over this short range: take every
+    # ``stride``-th column so that neighbouring kept rays stay at most a cell apart at ``reach`` (a cell a
+    # ray pair straddles is filled from the next pose).
+    spacing = reach / camera.fx  # metres between neighbouring columns' rays at the far end
+    stride = max(1, int(resolution / spacing))
+    left = pixel_ray_slopes(camera, device=device)[0][::stride]
+    k = max(1, math.ceil(reach / resolution))
+    forward = (torch.arange(k, device=device, dtype=torch.float32) + 0.5) * (reach / k)
+    return left, stride, forward
 
 
 def local_crop(full: torch.Tensor, center_cell: torch.Tensor, size: int) -> torch.Tensor:
@@ -597,7 +747,11 @@ def local_crop(full: torch.Tensor, center_cell: torch.Tensor, size: int) -> torc
 
 
 def crop_at(
-    grid: torch.Tensor, corner: torch.Tensor, size: tuple[int, int], limits: torch.Tensor | None = None
+    grid: torch.Tensor,
+    corner: torch.Tensor,
+    size: tuple[int, int],
+    limits: torch.Tensor | None = None,
+    backend: str = "auto",
 ) -> torch.Tensor:
     """Crop ``size`` cells of each grid from ``corner`` on, 0 where the crop leaves the grid.
 
@@ -607,6 +761,9 @@ def crop_at(
         size: ``(rows, cols)`` of the crop.
         limits: optional (N, 2) integer, each grid's own valid ``(rows, cols)`` when ``grid`` is a padded
             batch; cells beyond read 0. Default: ``(H, W)``.
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`; on a CPU, uint8 and bool grids without
+            ``limits`` whose crops all lie on the grid are copied row by row by the compiled
+            :func:`~sea_torchrl.mapping.projection_kernel.crop_windows`, other calls run the torch ops.
 
     Returns:
         (N, rows, cols) of ``grid``'s dtype, in one gather.
@@ -616,12 +773,20 @@ def crop_at(
         tensor([[[5, 6, 0],
                  [0, 0, 0]]])
     """
+    check_backend(backend)
     if grid.ndim != 3:
         raise ValueError(f"grid must have shape (N, H, W); got {tuple(grid.shape)}")
     n, height, width = grid.shape
     _check_cells(corner, "corner", n)
     device = grid.device
     corner = corner.to(device=device, dtype=torch.int64)
+    if limits is None and grid.dtype in (torch.uint8, torch.bool) and use_kernel(backend, device):
+        from sea_torchrl.mapping.projection_kernel import crop_windows  # noqa: PLC0415 - numba loads slowly
+
+        out = torch.empty((n, *size), dtype=grid.dtype)
+        kernel_threads()
+        if crop_windows(grid.numpy(), corner.contiguous().numpy(), out.numpy()):
+            return out
     bound = torch.tensor([height, width], device=device)
     if limits is not None:
         _check_cells(limits, "limits", n)

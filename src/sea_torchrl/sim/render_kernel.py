@@ -20,6 +20,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from sea_torchrl.kernel_math import fma32
+
 #: Bit set in a cell's class code when the cell carries a wall decoration (as in ``render.DECOR_FLAG``).
 _DECOR = 128
 #: The ceiling's class index (``categories.CEILING``), a literal so that the kernel compiles standalone.
@@ -84,7 +86,7 @@ def render_columns(
                     break
             cell = _cell(k, ray, c, sample_cells)
             rel = cells[cell]
-            q = min(max(_fma(rel, row_gain[c, k], row_shift), zero), f_h)
+            q = min(max(fma32(rel, row_gain[c, k], row_shift), zero), f_h)
             top_row = np.int64(q)
             if top_row < y:
                 # Entered through the near face when higher than the sample before, else onto its top.
@@ -122,16 +124,9 @@ def render_columns(
 
 
 @numba.njit(cache=True, inline="always")
-def _fma(a, b, c):
-    """``a * b + c`` in float32 with one rounding, as torch's ``addcmul`` computes it on CPUs (the float64
-    product of two float32 is exact), so that the kernel picks the same cells and rows as the torch path."""
-    return np.float32(np.float64(a) * np.float64(b) + np.float64(c))
-
-
-@numba.njit(cache=True, inline="always")
 def _ceiling_sample(rise, up, gain, half):
     """Index of the first sample whose centre lies at or past the ceiling point of a row (rise / up m)."""
-    return max(np.int64(np.ceil(_fma(rise / up, gain, half))), np.int64(0))
+    return max(np.int64(np.ceil(fma32(rise / up, gain, half))), np.int64(0))
 
 
 @numba.njit(cache=True, inline="always")
@@ -149,6 +144,6 @@ def _cell(k, ray, c, sample_cells):
     r0, c0, s, co, base, grid_cols, max_row, max_col = ray
     zero = np.float32(0.0)
     dk = sample_cells[c, k]
-    gr = min(max(_fma(dk, s, r0), zero), max_row)
-    gc = min(max(_fma(dk, co, c0), zero), max_col)
+    gr = min(max(fma32(dk, s, r0), zero), max_row)
+    gc = min(max(fma32(dk, co, c0), zero), max_col)
     return base + np.int64(gr) * grid_cols + np.int64(gc)

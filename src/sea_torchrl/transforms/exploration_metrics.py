@@ -78,8 +78,9 @@ class ExplorationMetrics(Transform):
     - runs: every step it sees and at reset; place it after :class:`SemanticMapping`.
     - state: the ground truth of each env in its map frame, (N, F, F) uint8, rebuilt for reset envs; the
       running areas (N,) float64 m^2, counted exactly over the full map at reset and then updated from the
-      cells each step's fusion wrote (:func:`~sea_torchrl.mapping.metrics.coverage_deltas`), so a step costs
-      what the frame touched, not the megabytes of a full map.
+      cells each step's fusion wrote (:func:`~sea_torchrl.mapping.metrics.coverage_deltas`, with the
+      ``backend`` of the :class:`SemanticMapping`), so a step costs what the frame touched, not the megabytes
+      of a full map.
 
     Card (``source="completed"``):
 
@@ -241,7 +242,9 @@ class ExplorationMetrics(Transform):
             state.scratch = torch.empty(
                 frame.corner.shape[0] * frame.size**2, dtype=torch.int32, device=fused.target.device
             )
-        known, correct = coverage_deltas(fused, state.ground_truth, frame.corner, frame.size, state.scratch)
+        known, correct = coverage_deltas(
+            fused, state.ground_truth, frame.corner, frame.size, state.scratch, mapping.backend
+        )
         res = mapping.resolution
         self.areas[:, 0] += area_of(known, res).double()
         self.areas[:, 1] += area_of(correct, res).double()

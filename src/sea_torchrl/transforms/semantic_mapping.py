@@ -9,6 +9,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Binary, Bounded, Composite
 from torchrl.envs import Transform
 
+from sea_torchrl.backend import check_backend
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.geometry import world_to_cell
@@ -19,7 +20,7 @@ from sea_torchrl.mapping.projection import (
     blind_floor_distance,
     crop_at,
     fuse_window,
-    near_floor_cells,
+    mark_near_floor,
     project_frame,
 )
 from sea_torchrl.masks import reset_envs
@@ -96,6 +97,11 @@ class SemanticMapping(Transform):
         near_floor: also mark as explored the visibly free floor in front of the camera that no image row
             reaches (:func:`~sea_torchrl.mapping.projection.near_floor_cells`); frontier explorers need it,
             plain mapping does not (it costs about 15 % of a step at N = 64).
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`, how the projection, fusion, near floor and
+            crops run: torch ops (any device), or on a CPU the compiled kernels of
+            :mod:`~sea_torchrl.mapping.projection_kernel` (the same maps, crops and ``last_update``, bit for
+            bit, several times faster); ``auto`` picks the kernels on a CPU. The projected
+            :class:`~sea_torchrl.transforms.exploration_metrics.ExplorationMetrics` of the env follows it.
 
     Examples:
         >>> from torchrl.envs import TransformedEnv
@@ -117,6 +123,7 @@ class SemanticMapping(Transform):
         local_size: int = 128,
         bands: HeightBands | None = None,
         near_floor: bool = False,
+        backend: str = "auto",
     ) -> None:
         if (
             not isinstance(map_size, int)
@@ -138,6 +145,7 @@ class SemanticMapping(Transform):
         self.local_size = local_size
         self.bands = bands if bands is not None else HeightBands(obstacle_high=camera.mount_height)
         self.near_floor = bool(near_floor)
+        self.backend = check_backend(backend)
         self._env_state = EnvState()
 
     @property
@@ -162,13 +170,14 @@ class SemanticMapping(Transform):
             self.resolution,
             s.origin[envs],
             self.bands,
+            self.backend,
         )
         if isinstance(envs, slice):
-            s.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame))
+            s.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame, self.backend))
         else:
             # Fusion works on contiguous maps: gather the reset envs' maps, fuse, scatter back.
             labels, obstacle, explored = s.labels[envs], s.obstacle[envs], s.explored[envs]
-            fuse_window(labels, obstacle, explored, frame)
+            fuse_window(labels, obstacle, explored, frame, self.backend)
             s.labels[envs], s.obstacle[envs], s.explored[envs] = labels, obstacle, explored
         if self.near_floor:
             self._mark_near_floor(obs, envs)
@@ -181,19 +190,11 @@ class SemanticMapping(Transform):
     def _mark_near_floor(self, obs: TensorDictBase, envs: torch.Tensor | slice) -> None:
         """Explored (not labelled): the free floor in front of the camera that no image row reaches
         (:func:`~sea_torchrl.mapping.projection.near_floor_cells`), so explorers do not circle it."""
-        s, f = self.state, self.map_size
-        pose = obs.get("pose")
-        reach = blind_floor_distance(self.camera)
-        cells, valid = near_floor_cells(
-            obs.get("depth"), pose, self.camera, self.resolution, s.origin[envs], reach
+        s = self.state
+        mark_near_floor(
+            s.explored, obs.get("depth"), obs.get("pose"), self.camera, self.resolution, s.origin[envs],
+            blind_floor_distance(self.camera), None if isinstance(envs, slice) else envs, self.backend,
         )
-        valid &= ((cells >= 0) & (cells < f)).all(-1)
-        env = torch.arange(cells.shape[0], device=cells.device) if isinstance(envs, slice) else envs
-        # Invalid samples write the agent's own cell instead (free: it stands there), so no compaction.
-        agent = self.agent_cells(pose, envs).clamp(0, f - 1)[:, None, :]
-        cells = torch.where(valid[..., None], cells, agent)
-        flat = (env[:, None] * f + cells[..., 0]) * f + cells[..., 1]
-        s.explored.view(-1).index_fill_(0, flat.view(-1), True)
 
     def _write_outputs(self, out: TensorDictBase) -> TensorDictBase:
         s = self.state
@@ -201,9 +202,9 @@ class SemanticMapping(Transform):
         half = self.local_size // 2
         corner = (cell - half).clamp(0, self.map_size - self.local_size)
         size = (self.local_size, self.local_size)
-        out.set("m_proj", crop_at(s.labels, corner, size))
-        out.set("m_obstacle", crop_at(s.obstacle, corner, size))
-        out.set("m_explored", crop_at(s.explored, corner, size))
+        out.set("m_proj", crop_at(s.labels, corner, size, backend=self.backend))
+        out.set("m_obstacle", crop_at(s.obstacle, corner, size, backend=self.backend))
+        out.set("m_explored", crop_at(s.explored, corner, size, backend=self.backend))
         out.set("agent_cell", cell)
         out.set("agent_local_cell", cell - corner)
         return out

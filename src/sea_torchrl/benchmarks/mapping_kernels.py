@@ -1,0 +1,100 @@
+"""The mapping step's CPU kernels against its torch ops, per stage, on the same frames in the same run.
+
+For each N the low-level pipeline (generated houses, default noise, near floor on, the config's camera and
+maps) runs a few random steps; then each stage is called again on that step's frames and maps with
+``backend="torch"`` and ``backend="kernel"`` in alternate rounds (so that a slow spell of the machine hits
+both alike): :func:`~sea_torchrl.mapping.projection.project_frame`, ``fuse_window``, ``mark_near_floor``,
+the three ``crop_at`` of the local maps, :func:`~sea_torchrl.mapping.metrics.coverage_deltas`, and the
+whole ``SemanticMapping._step`` + ``ExplorationMetrics._step`` of a low-level step. The two backends give
+the same maps (tested), so only the time differs.
+
+Examples:
+    >>> from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
+    >>> cfg = RunConfig(env=EnvConfig(num_scenes=1), mapping=MappingConfig(map_size=400))
+    >>> table = run(cfg, sizes=(2,), warm_steps=1, repeats=1)
+    >>> table.splitlines()[0], len(table.splitlines())
+    ('| N | stage | torch ms | kernel ms | torch / kernel |', 8)
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+
+from sea_torchrl.config import RunConfig
+from sea_torchrl.envs import make_low_level_env
+from sea_torchrl.mapping import metrics, projection
+
+BACKENDS = ("torch", "kernel")
+
+
+def time_stages(
+    cfg: RunConfig, n: int, warm_steps: int = 10, repeats: int = 30
+) -> dict[str, dict[str, float]]:
+    """Median milliseconds per call of each stage and backend at batch size ``n``.
+
+    Returns:
+        ``{stage: {"torch": ms, "kernel": ms}}``.
+    """
+    env = make_low_level_env(cfg, n, near_floor=True)
+    mapping, metric = env.transform[0], env.transform[1]
+    td, gen = env.reset(), torch.Generator().manual_seed(cfg.seed)
+    for _ in range(warm_steps):
+        td = env.step(td.set("action", torch.randint(3, (n,), generator=gen)))["next"]
+    state, camera, res = mapping.state, mapping.camera, mapping.resolution
+    depth, semantic, pose = td["depth"], td["semantic"], td["pose"]
+    frame, fused = state.last_update
+    maps = (state.labels, state.obstacle, state.explored)
+    m = mapping.local_size
+    corner = (mapping.agent_cells(pose) - m // 2).clamp(0, mapping.map_size - m)  # as _write_outputs
+    reach = projection.blind_floor_distance(camera)
+    truth, scratch = metric.ground_truth, torch.empty(n * frame.size**2, dtype=torch.int32)
+
+    def step(backend: str) -> None:
+        mapping.backend = backend  # the metrics follow the mapping's backend
+        next_td = td.clone(False)
+        mapping._step(td, next_td)
+        metric._step(td, next_td)
+
+    stages: dict[str, Callable[[str], object]] = {
+        "project_frame": lambda b: projection.project_frame(depth, semantic, pose, camera, res, state.origin,
+                                                            mapping.bands, b),
+        "fuse_window": lambda b: projection.fuse_window(*maps, frame, b),
+        "mark_near_floor": lambda b: projection.mark_near_floor(state.explored, depth, pose, camera, res,
+                                                                state.origin, reach, backend=b),
+        "crop_at x 3": lambda b: [projection.crop_at(g, corner, (m, m), backend=b) for g in maps],
+        "coverage_deltas": lambda b: metrics.coverage_deltas(fused, truth, frame.corner, frame.size, scratch,
+                                                             b),
+        "mapping + metrics step": step,
+    }
+    times: dict[str, dict[str, list[float]]] = {name: {b: [] for b in BACKENDS} for name in stages}
+    for name, fn in stages.items():
+        for backend in BACKENDS:  # untimed: numba's first call loads the compiled kernel
+            fn(backend)
+        for _ in range(repeats):
+            for backend in BACKENDS:
+                begin = time.perf_counter()
+                fn(backend)
+                times[name][backend].append(time.perf_counter() - begin)
+    mapping.backend = "auto"
+    return {name: {b: statistics.median(t) * 1e3 for b, t in by.items()} for name, by in times.items()}
+
+
+def run(cfg: RunConfig, sizes: tuple[int, ...] = (16, 64), warm_steps: int = 10, repeats: int = 30) -> str:
+    """Markdown table: milliseconds per call of each mapping stage with the torch ops and the CPU kernels.
+
+    Args:
+        cfg: the run config (camera, maps, scenes; CPU only: the kernels run on a CPU).
+        sizes: batch sizes N.
+        warm_steps: random low-level steps before timing (maps with content).
+        repeats: timed rounds per stage; the median is reported.
+    """
+    rows = ["| N | stage | torch ms | kernel ms | torch / kernel |", "|---:|---|---:|---:|---:|"]
+    for n in sizes:
+        for name, ms in time_stages(cfg, n, warm_steps, repeats).items():
+            rows.append(f"| {n} | {name} | {ms['torch']:.2f} | {ms['kernel']:.2f} | "
+                        f"{ms['torch'] / ms['kernel']:.1f}x |")
+    return "\n".join(rows)
