@@ -156,16 +156,20 @@ def test_backend_changes_nothing_in_goal_periods():
     from sea_torchrl.envs import make_env
     from sea_torchrl.planning.frontier import NearestFrontier
 
-    runs = []
+    runs, states = [], []
     for backend in ("torch", "auto"):
         cfg = RunConfig(env=EnvConfig(num_envs=3, num_scenes=2, max_steps=50), backend=backend)
         env = make_env(cfg)
         policy = NearestFrontier(env.base_env.scenes.resolution, seed=0)
         env.set_seed(0)
-        runs.append(env.rollout(3, policy, break_when_any_done=False))
+        runs.append(env.rollout(3, policy, break_when_any_done=False))  # 75 steps, episodes end at 50
+        loop = next(t for t in env.transform.transforms if isinstance(t, ClosedLoopMultiAction))
+        states.append(loop.controller.state)
     assert (runs[0]["next", "covp"] > 0).all()
     for key in (("next", "pose"), "goal", ("next", "m_proj"), ("next", "m_obstacle"), ("next", "covp")):
         assert torch.equal(runs[0][key], runs[1][key]), key
+    for name in ("obstacle", "collision", "raw", "free", "plan_free", "goal_mask", "field", "status"):
+        assert torch.equal(getattr(states[0], name), getattr(states[1], name)), name
 
 
 @pytest.mark.parametrize("radius", [0, 1, 2, 5])

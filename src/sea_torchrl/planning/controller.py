@@ -682,8 +682,8 @@ class FMMController(TensorDictModuleBase):
         if use_kernel(self.backend, s.raw.device):
             from sea_torchrl.planning.controller_kernel import stamp_new_obstacles  # noqa: PLC0415 - numba
 
-            stamp_new_obstacles(s.obstacle.numpy(), s.collision.numpy(), s.raw.numpy(), s.free.numpy(),
-                                fresh.numpy(), self.disk.numpy())
+            grids = (t.view(torch.uint8).numpy() for t in (s.obstacle, s.collision, s.raw, s.free))
+            stamp_new_obstacles(*grids, fresh.numpy(), self.disk.numpy())
         else:
             self._stamp_new_obstacles(s, fresh)
         if bool(fresh.any()):

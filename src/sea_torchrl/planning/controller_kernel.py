@@ -37,24 +37,37 @@ def stamp_new_obstacles(obstacle, collision, raw, free, fresh, disk):
     """``raw = obstacle | collision``, and on the maps not ``fresh`` clear ``free`` in the ``disk`` around
     every cell that became raw (``FMMController._inflate``'s torch ops).
 
+    Outside fresh maps ``raw`` only gains cells (obstacles and collision marks accumulate between
+    re-anchorings, which make a map fresh), so a row without a new cell is left as it is.
+
     Args:
-        obstacle, collision: (N, P, P) bool.
-        raw: (N, P, P) bool, the last inflated ``obstacle | collision``; updated in place.
-        free: (N, P, P) bool, ``~dilate(raw)``; updated in place.
+        obstacle, collision: (N, P, P) uint8 0/1 (bool tensors viewed as bytes: byte ops vectorise).
+        raw: (N, P, P) uint8 0/1, the last inflated ``obstacle | collision``; updated in place.
+        free: (N, P, P) uint8 0/1, ``~dilate(raw)``; updated in place.
         fresh: (N,) bool, maps whose ``free`` the caller recomputes from scratch.
         disk: (D, 2) int64 offsets of the inflation disk.
     """
     n, p, q = raw.shape
+    one = np.uint8(1)
     for b in range(n):
         for i in range(p):
+            if fresh[b]:  # the window was re-anchored or cleared: raw may lose cells
+                for j in range(q):
+                    raw[b, i, j] = obstacle[b, i, j] | collision[b, i, j]
+                continue
+            # A branch-free pass over the row first (it vectorises): most rows gain no raw cell.
+            grown = np.uint8(0)
             for j in range(q):
-                now = obstacle[b, i, j] or collision[b, i, j]
-                if now and not raw[b, i, j] and not fresh[b]:
+                grown |= (obstacle[b, i, j] | collision[b, i, j]) & (raw[b, i, j] ^ one)
+            if not grown:
+                continue
+            for j in range(q):
+                if (obstacle[b, i, j] | collision[b, i, j]) & (raw[b, i, j] ^ one):
+                    raw[b, i, j] = one
                     for d in range(disk.shape[0]):
                         ii, jj = i + disk[d, 0], j + disk[d, 1]
                         if 0 <= ii < p and 0 <= jj < q:
-                            free[b, ii, jj] = False
-                raw[b, i, j] = now
+                            free[b, ii, jj] = 0
 
 
 @numba.njit(cache=True, nogil=True)
