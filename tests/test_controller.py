@@ -15,6 +15,7 @@ from sea_torchrl.planning.controller import (
     MOVING,
     REACHED,
     UNREACHABLE,
+    ControllerState,
     FMMController,
     cell_to_goal,
     collision_cells,
@@ -149,6 +150,19 @@ def test_short_term_goal_kernel_equals_torch_ops():
         fast = short_term_goal(field, free, obstacle, pos, offsets, escape, backend="kernel")
         assert torch.equal(fast[0], ops[0]) and torch.equal(fast[1], ops[1])
         assert torch.isfinite(ops[1]).sum() > n // 2 and torch.isinf(ops[1]).any()  # both cases covered
+
+
+def test_pending_changes_kernel_equals_torch_ops():
+    g = torch.Generator().manual_seed(4)
+    state = ControllerState.empty(6, 40, torch.device("cpu"))
+    state.plan_free.copy_(torch.rand(6, 40, 40, generator=g) < 0.9)
+    state.free.copy_(state.plan_free & (torch.rand(6, 40, 40, generator=g) < 0.99))
+    state.free[2] = state.plan_free[2]  # a map without pending change
+    state.field.copy_(torch.rand(6, 40, 40, generator=g) * 50)
+    ops = FMMController(0.05, backend="torch")._pending(state)
+    fast = FMMController(0.05, backend="kernel")._pending(state)
+    assert torch.equal(ops[0], fast[0]) and torch.equal(ops[1], fast[1])
+    assert ops[0].tolist() == [True, True, False, True, True, True] and torch.isinf(ops[1][2])
 
 
 def test_backend_changes_nothing_in_goal_periods():

@@ -165,7 +165,8 @@ def or_window(dst: torch.Tensor, src: torch.Tensor, offset: torch.Tensor, backen
     if use_kernel(backend, dst.device):
         from sea_torchrl.planning.controller_kernel import or_windows  # noqa: PLC0415 - numba import
 
-        or_windows(src.contiguous().numpy(), offset.contiguous().numpy(), dst.numpy())
+        or_windows(src.contiguous().view(torch.uint8).numpy(), offset.contiguous().numpy(),
+                   dst.view(torch.uint8).numpy())
         return
     window, inside = gather_window(src, offset, tuple(dst.shape[1:]))
     dst |= window & inside
@@ -716,13 +717,24 @@ class FMMController(TensorDictModuleBase):
         agent_value, _ = _gather_cells(s.field, torch.floor(pos).long()[:, None, :])
         return waypoint, value, agent_value[:, 0]
 
+    def _pending(self, s: ControllerState) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N,) bool maps whose field's map lost free cells since its solve, and (N,) float32 the lowest old
+        value on those cells (``inf`` if none)."""
+        if use_kernel(self.backend, s.field.device):
+            from sea_torchrl.planning.controller_kernel import pending_changes  # noqa: PLC0415 - numba import
+
+            lowest = torch.empty(s.num_envs)
+            maps = (s.plan_free.view(torch.uint8).numpy(), s.free.view(torch.uint8).numpy(), s.field.numpy())
+            return torch.from_numpy(pending_changes(*maps, lowest.numpy())), lowest
+        pending = s.plan_free & ~s.free
+        return pending.flatten(1).any(1), torch.where(pending, s.field, math.inf).flatten(1).amin(1)
+
     def _replan(self, s: ControllerState, waypoint_value: torch.Tensor, stuck: torch.Tensor,
                 cold: torch.Tensor) -> bool:
         """Solve the ``cold`` maps, and re-solve, warm, the moving maps whose pending changes matter: now if
         ``stuck``, else on the steps the replanning interval allows. True if anything was solved."""
-        pending = s.plan_free & ~s.free
-        has_pending = pending.flatten(1).any(1) & (s.status == MOVING)
-        lowest_new = torch.where(pending, s.field, math.inf).flatten(1).amin(1)
+        has_pending, lowest_new = self._pending(s)
+        has_pending &= s.status == MOVING
         relevant = has_pending & ~(lowest_new > waypoint_value)
         due = self.replan_interval is not None and self._clock % self.replan_interval == 0
         solve = cold | (stuck & has_pending) | (relevant if due else torch.zeros_like(relevant))

@@ -19,17 +19,20 @@ def or_windows(src, offset, dst):
     (``controller.or_window``'s torch ops).
 
     Args:
-        src: (N, H, W) bool.
+        src: (N, H, W) uint8 0/1 (a bool tensor viewed as bytes: byte ops vectorise).
         offset: (N, 2) int64 patch corners ``(row, col)`` in ``src``.
-        dst: (N, P, Q) bool, updated in place.
+        dst: (N, P, Q) uint8 0/1, updated in place.
     """
     n, h, w = src.shape
     p, q = dst.shape[1], dst.shape[2]
     for b in range(n):
         r0, c0 = offset[b, 0], offset[b, 1]
+        j0, j1 = max(0, -c0), min(q, w - c0)
         for i in range(max(0, -r0), min(p, h - r0)):
-            for j in range(max(0, -c0), min(q, w - c0)):
-                dst[b, i, j] |= src[b, r0 + i, c0 + j]
+            # Row slices, indexed from 0: the loop vectorises (20x faster than indexing with offsets).
+            out, row = dst[b, i, j0:j1], src[b, r0 + i, c0 + j0:c0 + j1]
+            for j in range(out.shape[0]):
+                out[j] = out[j] | row[j]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -51,23 +54,57 @@ def stamp_new_obstacles(obstacle, collision, raw, free, fresh, disk):
     one = np.uint8(1)
     for b in range(n):
         for i in range(p):
+            ob, co, old = obstacle[b, i], collision[b, i], raw[b, i]
             if fresh[b]:  # the window was re-anchored or cleared: raw may lose cells
                 for j in range(q):
-                    raw[b, i, j] = obstacle[b, i, j] | collision[b, i, j]
+                    old[j] = ob[j] | co[j]
                 continue
             # A branch-free pass over the row first (it vectorises): most rows gain no raw cell.
             grown = np.uint8(0)
             for j in range(q):
-                grown |= (obstacle[b, i, j] | collision[b, i, j]) & (raw[b, i, j] ^ one)
+                grown |= (ob[j] | co[j]) & (old[j] ^ one)
             if not grown:
                 continue
             for j in range(q):
-                if (obstacle[b, i, j] | collision[b, i, j]) & (raw[b, i, j] ^ one):
-                    raw[b, i, j] = one
+                if (ob[j] | co[j]) & (old[j] ^ one):
+                    old[j] = one
                     for d in range(disk.shape[0]):
                         ii, jj = i + disk[d, 0], j + disk[d, 1]
                         if 0 <= ii < p and 0 <= jj < q:
                             free[b, ii, jj] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def pending_changes(plan_free, free, field, lowest):
+    """Per map, whether some cell of the field's map ``plan_free`` is no longer ``free`` (a pending change),
+    and the lowest field value on such cells, ``inf`` if none (``FMMController._replan``'s torch ops).
+
+    Args:
+        plan_free, free: (N, P, P) uint8 0/1.
+        field: (N, P, P) float32.
+        lowest: (N,) float32, written.
+
+    Returns:
+        (N,) bool, maps with a pending change.
+    """
+    n, p, q = field.shape
+    pending = np.zeros(n, np.bool_)
+    one = np.uint8(1)
+    for b in range(n):
+        lowest[b] = np.inf
+        for i in range(p):
+            plan, now, values = plan_free[b, i], free[b, i], field[b, i]
+            # A byte pass finds the rows with pending cells (it vectorises; a float minimum does not).
+            blocked = np.uint8(0)
+            for j in range(q):
+                blocked |= plan[j] & (now[j] ^ one)
+            if not blocked:
+                continue
+            pending[b] = True
+            for j in range(q):
+                if plan[j] & (now[j] ^ one) and values[j] < lowest[b]:
+                    lowest[b] = values[j]
+    return pending
 
 
 @numba.njit(cache=True, nogil=True)
