@@ -143,8 +143,19 @@ def fmm_distance(
         # One more cell each side: the reached neighbours the sweeps read.
         r0, r1, c0, c1 = _bounding_box((free & ~reached)[maps])
         rows, cols = slice(max(r0 - 1, 0), r1 + 1), slice(max(c0 - 1, 0), c1 + 1)
+    if kernel:
+        from sea_torchrl.planning.fmm_kernel import solve_box  # noqa: PLC0415 - numba loads slowly
+
+        kernel_threads()
+        n, h, w = field.shape
+        index = torch.arange(n) if isinstance(maps, slice) else maps
+        box = (*rows.indices(h)[:2], *cols.indices(w)[:2])  # the slices' bounds, clipped to the maps
+        solve_box(field.numpy(), free.numpy(), goal_mask.numpy(), index.numpy(), *box,
+                  seeds[maps, rows, cols].any(0).numpy(), -1 if max_sweeps is None else max_sweeps, tol,
+                  max(1, min(torch.get_num_threads(), len(index) // 8)))  # chunks of >= 8 maps
+        return field
     sweeper = _Sweeper(free[maps, rows, cols], goal_mask[maps, rows, cols], field[maps, rows, cols], tol)
-    sweeper.solve(seeds[maps, rows, cols].any(0), max_sweeps, kernel)
+    sweeper.solve(seeds[maps, rows, cols].any(0), max_sweeps)
     field[maps, rows, cols] = sweeper.distances()
     return field
 
@@ -304,18 +315,9 @@ class _Sweeper:
             self._update(self._views(fam, k_up, k_up >= first_up, top + 2 - k_up <= first_down))
         return self.changed[1:-1, 1:-1].view(torch.int64).any(-1)
 
-    def solve(self, seeds: torch.Tensor, max_sweeps: int | None, kernel: bool = False) -> None:
+    def solve(self, seeds: torch.Tensor, max_sweeps: int | None) -> None:
         """Sweep, alternating families, from the (H, W) bool ``seeds`` until nothing changes or
-        ``max_sweeps`` sweeps are done; with the compiled loop of :mod:`~sea_torchrl.planning.fmm_kernel`
-        if ``kernel`` (same schedule, same field)."""
-        if kernel:
-            from sea_torchrl.planning.fmm_kernel import sweep_to_fixed_point  # noqa: PLC0415 - numba import
-
-            kernel_threads()
-            chunks = max(1, min(torch.get_num_threads(), self.n // 8))
-            sweep_to_fixed_point(self.u.numpy(), self.p.numpy(), seeds.numpy(),
-                                 -1 if max_sweeps is None else max_sweeps, self.tol, chunks)
-            return
+        ``max_sweeps`` sweeps are done."""
         dirty, fam, count = seeds, 0, 0
         while bool(dirty.any()) and (max_sweeps is None or count < max_sweeps):
             dirty, fam, count = _cross(self.sweep(fam, dirty)), 1 - fam, count + 1

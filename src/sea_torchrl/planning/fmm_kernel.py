@@ -82,6 +82,43 @@ def _commit(u, fam, k, h, w, m0, m1, new, tol, changed):
         changed[r - 1, c - 1] = lowered
 
 
+#: As ``fmm._BIG``: the padded field's finite infinity (a literal, so that the kernel compiles standalone).
+_BIG = np.float32(1e30)
+
+
+@numba.njit(cache=True, nogil=True)
+def solve_box(field, free, goal, maps, r0, r1, c0, c1, seeds, max_sweeps, tol, chunks):
+    """``fmm._Sweeper``'s whole job on a box of some maps: pad, sweep, write back, in one compiled call.
+
+    Args:
+        field: (N, H, W) float32 start field (``inf`` where unreached); the box of ``maps`` is solved in
+            place.
+        free, goal: (N, H, W) bool traversible (goal cells included) and goal cells.
+        maps: (M,) int64 the maps to solve, in order.
+        r0, r1, c0, c1: the box, half-open rows and columns.
+        seeds: (r1 - r0, c1 - c0) bool cells that may disagree with their neighbours at the start.
+        max_sweeps, tol, chunks: as :func:`sweep_to_fixed_point`.
+    """
+    h, w, m = r1 - r0, c1 - c0, maps.shape[0]
+    u = np.full((h + 2, w + 2, m), _BIG, np.float32)
+    pen = np.full((h + 2, w + 2, m), _BIG, np.float32)
+    zero = np.float32(0.0)
+    for r in range(h):
+        for c in range(w):
+            for b in range(m):
+                k, i, j = maps[b], r0 + r, c0 + c
+                u[r + 1, c + 1, b] = min(field[k, i, j], _BIG)
+                pen[r + 1, c + 1, b] = _BIG if goal[k, i, j] or not free[k, i, j] else zero
+    sweep_to_fixed_point(u, pen, seeds, max_sweeps, tol, chunks)
+    inf = np.float32(np.inf)
+    for b in range(m):
+        k = maps[b]
+        for r in range(h):
+            for c in range(w):
+                value = u[r + 1, c + 1, b]
+                field[k, r0 + r, c0 + c] = inf if value >= _BIG else value
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def sweep_to_fixed_point(u, pen, seeds, max_sweeps, tol, chunks):
     """Sweep a padded field in place until no sweep lowers it, as ``_Sweeper.solve`` does.
