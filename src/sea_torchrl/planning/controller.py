@@ -606,8 +606,8 @@ class FMMController(TensorDictModuleBase):
         pos = self._position(pose, agent_cell, s.corner)
         new_goal = init | (s.period_step >= self.period) | (goal != s.goal_input).any(-1)
         off_window = ((pos < 0) | (pos >= s.size)).any(-1)
-        self._anchor(s, new_goal | off_window, new_goal, crop_corner, goal)
-        pos = self._position(pose, agent_cell, s.corner)
+        if self._anchor(s, new_goal | off_window, new_goal, crop_corner, goal):
+            pos = self._position(pose, agent_cell, s.corner)  # in the moved windows
         self._mark_collisions(s, td.get("collision").reshape(-1) & ~init, pos, pose[:, 2])
         or_window(s.obstacle, crop, s.corner - crop_corner, self.backend)
         anchored = new_goal | off_window
@@ -639,10 +639,11 @@ class FMMController(TensorDictModuleBase):
         return (agent_cell - corner).to(torch.float32) + frac
 
     def _anchor(self, s: ControllerState, envs: torch.Tensor, new_goal: torch.Tensor,
-                crop_corner: torch.Tensor, goal: torch.Tensor) -> None:
-        """Re-anchor the windows of the (N,) bool ``envs`` at the current crop; new goals at ``new_goal``."""
+                crop_corner: torch.Tensor, goal: torch.Tensor) -> bool:
+        """Re-anchor the windows of the (N,) bool ``envs`` at the current crop; new goals at ``new_goal``.
+        Returns whether any env was re-anchored."""
         if not bool(envs.any()):
-            return
+            return False
         size = s.size
         shift = crop_corner - s.corner
         moved, inside = gather_window(s.collision, shift, (size, size))
@@ -657,6 +658,7 @@ class FMMController(TensorDictModuleBase):
         s.period_step.masked_fill_(new_goal, 0)
         s.status.masked_fill_(new_goal, MOVING)
         s.field.masked_fill_(e3, math.inf)  # solve cold: the old field is in another frame or another goal's
+        return True
 
     def _mark_collisions(self, s: ControllerState, collision: torch.Tensor, pos: torch.Tensor,
                          theta: torch.Tensor) -> None:
