@@ -15,6 +15,7 @@ from sea_torchrl.sim.segmentation import (
     SegmentationNoise,
     bernoulli_positions,
     corrupt_observation,
+    random_words,
 )
 
 N, H, W = 6, 48, 64
@@ -257,3 +258,12 @@ def test_bad_knobs_and_inputs_raise():
         corrupt_observation(depth[:, 0], semantic, SegmentationNoise(), gen)
     with pytest.raises(TypeError, match="noise"):
         corrupt_observation(depth, semantic, {"flip_prob": 0.1}, gen)
+
+
+def test_random_words_are_the_from_to_draw_and_leave_the_same_generator_state():
+    for count in (1, 7, 4096, 131072):
+        fast_gen, ref_gen = torch.Generator().manual_seed(count), torch.Generator().manual_seed(count)
+        fast = random_words(count, fast_gen, torch.device("cpu"))
+        ref = torch.empty(count, dtype=torch.int64).random_(-(2**63), 2**63 - 1, generator=ref_gen)
+        assert torch.equal(fast, ref)
+        assert torch.equal(fast_gen.get_state(), ref_gen.get_state())

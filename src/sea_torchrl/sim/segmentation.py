@@ -391,9 +391,30 @@ def _draw_bleed(
     if threshold >= 256:
         return side, None, 256
     # Random bytes drawn as int64 words (8 pixels per generator call).
-    words = torch.empty(-(-semantic.numel() // 8), dtype=torch.int64, device=dev)
-    random = words.random_(-(2**63), 2**63 - 1, generator=generator).view(torch.uint8)[: semantic.numel()]
-    return side, random.view(n, h, w), threshold
+    words = random_words(-(-semantic.numel() // 8), generator, dev)
+    return side, words.view(torch.uint8)[: semantic.numel()].view(n, h, w), threshold
+
+
+def random_words(count: int, generator: torch.Generator, device: torch.device) -> torch.Tensor:
+    """(count,) int64 ``torch.empty(count).random_(-2**63, 2**63 - 1, generator=generator)``: one 64-bit
+    draw per word.
+
+    On a CPU the same words come faster from the full 64-bit range: for a from-to range torch takes every
+    draw modulo the range (2**64 - 1 here), which costs more than the draw, and the full range skips it.
+    Both consume one 64-bit number per word, so the generator ends in the same state, and the words differ
+    only in their top bit, except the draw 2**64 - 1, mapped back. Other devices run the from-to call.
+
+    Examples:
+        >>> a, b = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+        >>> fast = random_words(1000, a, torch.device("cpu"))
+        >>> torch.equal(fast, torch.empty(1000, dtype=torch.int64).random_(-2**63, 2**63 - 1, generator=b))
+        True
+    """
+    words = torch.empty(count, dtype=torch.int64, device=device)
+    if device.type != "cpu":
+        return words.random_(-(2**63), 2**63 - 1, generator=generator)
+    words.random_(-(2**63), None, generator=generator).bitwise_xor_(-(2**63))
+    return words.masked_fill_(words == 2**63 - 1, -(2**63))
 
 
 def _bleed(
@@ -416,5 +437,5 @@ def _bleed(
     return neighbour.bitwise_xor_(semantic).bitwise_and_(take).bitwise_xor_(semantic)
 
 
-__all__ = ["SegmentationNoise", "corrupt_observation", "bernoulli_positions", "SIMILAR_CLASS_GROUPS",
-           "SIMILAR_TABLE", "SIMILAR_COUNT"]
+__all__ = ["SegmentationNoise", "corrupt_observation", "bernoulli_positions", "random_words",
+           "SIMILAR_CLASS_GROUPS", "SIMILAR_TABLE", "SIMILAR_COUNT"]
