@@ -97,6 +97,15 @@ def test_batched_explorers_equal_one_map_at_a_time():
             assert torch.equal(one[0], cells[i]) and bool(ok) == bool(found[i])
 
 
+@pytest.mark.parametrize("explorer", [NearestFrontier, UtilityFrontier])
+def test_explorers_choose_the_same_goals_on_both_backends(explorer):
+    td = _td(*_random_maps(24, seed=5))
+    goals = [explorer(RES, seed=1, backend=b)(td.clone())["goal"] for b in ("torch", "kernel")]
+    assert torch.equal(goals[0], goals[1])
+    with pytest.raises(ValueError, match="backend must be one of"):
+        explorer(RES, backend="gpu")
+
+
 def test_min_distance_skips_frontiers_beside_the_agent():
     explored = torch.ones(1, 20, 20, dtype=torch.bool)
     explored[0, 10, 11] = False  # an unknown cell right next to the agent

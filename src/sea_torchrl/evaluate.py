@@ -64,8 +64,8 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
     if cfg.policy == "random":
         return RandomGoal(seed=cfg.seed)
     if cfg.policy == "nearest_frontier":
-        return NearestFrontier(resolution, agent_radius=agent, seed=cfg.seed)
-    return UtilityFrontier(resolution, agent_radius=agent, seed=cfg.seed)
+        return NearestFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
+    return UtilityFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
 
 
 def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:

@@ -76,7 +76,7 @@ def measure(cfg: RunConfig, n: int, periods: int) -> dict:
     env = make_env(run_cfg, num_envs=n)
     loop = next(t for t in env.transform.transforms if isinstance(t, ClosedLoopMultiAction))
     policy = NearestFrontier(env.base_env.scenes.resolution, agent_radius=cfg.env.house.agent_radius,
-                             seed=cfg.seed)
+                             seed=cfg.seed, backend=cfg.backend)
     td = env.reset()
     solve = controller_module.fmm_distance
     log = _record_controller(loop.controller)

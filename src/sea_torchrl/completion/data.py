@@ -424,7 +424,7 @@ def collect_pairs(
     env = make_env(run_cfg)
     metrics, mapping = find_transform(env, ExplorationMetrics), find_transform(env, SemanticMapping)
     resolution, agent = env.base_env.scenes.resolution, cfg.env.house.agent_radius
-    frontier = NearestFrontier(resolution, agent_radius=agent, seed=seed + FALLBACK_SEED)
+    frontier = NearestFrontier(resolution, agent_radius=agent, seed=seed + FALLBACK_SEED, backend=cfg.backend)
     random = RandomGoal(seed=seed + RANDOM_SEED)
     choice = torch.Generator().manual_seed(seed + CHOICE_SEED)
     periods = math.ceil(cfg.env.max_steps / cfg.planner.goal_period)

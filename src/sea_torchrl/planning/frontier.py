@@ -34,6 +34,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from sea_torchrl.backend import check_backend
 from sea_torchrl.planning.controller import AGENT_RADIUS_M, cell_to_goal
 from sea_torchrl.planning.dilate import dilate_disk
 from sea_torchrl.planning.fmm import fmm_distance
@@ -82,7 +83,7 @@ def frontier_mask(explored: torch.Tensor, obstacle: torch.Tensor) -> torch.Tenso
 
 
 def geodesic_from(cell: torch.Tensor, free: torch.Tensor, obstacle: torch.Tensor,
-                  escape_radius: float) -> torch.Tensor:
+                  escape_radius: float, backend: str = "auto") -> torch.Tensor:
     """Geodesic distance, in cells, from each map's ``cell`` through its ``free`` cells.
 
     Raw-free cells (not ``obstacle``) within ``escape_radius`` of ``cell`` count as free too, so that an agent
@@ -93,6 +94,7 @@ def geodesic_from(cell: torch.Tensor, free: torch.Tensor, obstacle: torch.Tensor
         free: (N, H, W) bool, traversible cells (e.g. not an inflated obstacle).
         obstacle: (N, H, W) bool, raw obstacles.
         escape_radius: cells.
+        backend: :func:`~sea_torchrl.planning.fmm.fmm_distance`'s (the same field either way).
 
     Returns:
         (N, H, W) float32 distances in cells, ``inf`` where unreachable.
@@ -109,7 +111,7 @@ def geodesic_from(cell: torch.Tensor, free: torch.Tensor, obstacle: torch.Tensor
     d2 = dr * dr + dc * dc
     source = d2 == 0
     traversible = free | ((d2 <= escape_radius * escape_radius) & ~obstacle)
-    return fmm_distance(traversible, source)
+    return fmm_distance(traversible, source, backend=backend)
 
 
 def disk_counts(mask: torch.Tensor, cells: torch.Tensor, radius: int) -> torch.Tensor:
@@ -162,7 +164,8 @@ def _first_frontier(distance: torch.Tensor, frontier: torch.Tensor,
 
 
 def nearest_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_cell: torch.Tensor, *,
-                          dilation: int = 0, min_cells: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                          dilation: int = 0, min_cells: float = 0.0,
+                          backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
     """Yamauchi's goal: the frontier cell geodesically closest to the agent.
 
     Paths avoid obstacles inflated by ``dilation`` and may cross unknown cells, as the controller's do
@@ -175,6 +178,7 @@ def nearest_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_
         agent_cell: (N, 2) int64 ``(row, col)`` of the agents on these maps.
         dilation: cells by which obstacles are inflated for the path (the agent's radius).
         min_cells: frontier cells closer than this (cells, geodesic) are used only when no other is reachable.
+        backend: the geodesic distances' (:func:`geodesic_from`).
 
     Returns:
         cell (N, 2) int64 ``(row, col)`` and found (N,) bool (False: no reachable frontier, cell 0, 0).
@@ -185,13 +189,13 @@ def nearest_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_
         >>> nearest_frontier_cell(explored, obstacle, torch.tensor([[0, 3]]))   # east: going round is longer
         (tensor([[0, 5]]), tensor([True]))
     """
-    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0)
+    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0, backend)
     return _first_frontier(distance, frontier_mask(explored, obstacle), min_cells)
 
 
 def utility_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_cell: torch.Tensor, *,
                           cluster: int, sensor_radius: int, cost_floor: float, dilation: int = 0,
-                          min_cells: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+                          min_cells: float = 0.0, backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
     """The best frontier cluster's nearest cell, by unknown area in sensor range over path cost.
 
     Frontier cells are grouped by the ``cluster x cluster`` cell blocks of a coarse grid. Each block's
@@ -207,6 +211,7 @@ def utility_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_
         cost_floor: cells.
         dilation: cells by which obstacles are inflated for the path.
         min_cells: geodesic distance, cells, under which frontier cells are used only when nothing else is.
+        backend: the geodesic distances' (:func:`geodesic_from`).
 
     Returns:
         cell (N, 2) int64 ``(row, col)`` and found (N,) bool.
@@ -219,7 +224,7 @@ def utility_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_
         (tensor([[2, 3]]), tensor([True]))
     """
     n, h, w = explored.shape
-    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0)
+    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0, backend)
     frontier = frontier_mask(explored, obstacle)
     # Blocks as an extra axis: (N, Gh, Gw, cluster * cluster) after padding the maps to whole blocks.
     gh, gw = -(-h // cluster), -(-w // cluster)
@@ -291,7 +296,7 @@ class _FrontierExplorer(TensorDictModuleBase):
     """
 
     def __init__(self, resolution: float, *, agent_radius: float, min_distance: float, seed: int,
-                 goal_key: str) -> None:
+                 goal_key: str, backend: str) -> None:
         if not resolution > 0:
             raise ValueError(f"resolution must be > 0 metres per cell, got {resolution!r}")
         for name, value in (("agent_radius", agent_radius), ("min_distance", min_distance)):
@@ -304,6 +309,7 @@ class _FrontierExplorer(TensorDictModuleBase):
         self.resolution = float(resolution)
         self.dilation = math.ceil(agent_radius / resolution - 1e-6)
         self.min_cells = min_distance / resolution
+        self.backend = check_backend(backend)
         self.set_seed(seed)
 
     def set_seed(self, seed: int) -> None:
@@ -337,6 +343,8 @@ class NearestFrontier(_FrontierExplorer):
         min_distance: metres (geodesic).
         seed: seed of the random fallback.
         goal_key: the key written.
+        backend: the geodesic distances' (:func:`~sea_torchrl.planning.fmm.fmm_distance`; the same goals
+            either way).
 
     Examples:
         >>> from tensordict import TensorDict
@@ -349,14 +357,14 @@ class NearestFrontier(_FrontierExplorer):
 
     def __init__(self, resolution: float, *, agent_radius: float = AGENT_RADIUS_M,
                  min_distance: float = MIN_FRONTIER_DISTANCE_M, seed: int = 0,
-                 goal_key: str = "goal") -> None:
+                 goal_key: str = "goal", backend: str = "auto") -> None:
         super().__init__(resolution, agent_radius=agent_radius, min_distance=min_distance, seed=seed,
-                         goal_key=goal_key)
+                         goal_key=goal_key, backend=backend)
 
     def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
               agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return nearest_frontier_cell(explored, obstacle, agent, dilation=self.dilation,
-                                     min_cells=self.min_cells)
+                                     min_cells=self.min_cells, backend=self.backend)
 
 
 class UtilityFrontier(_FrontierExplorer):
@@ -377,6 +385,7 @@ class UtilityFrontier(_FrontierExplorer):
         cost_floor: metres.
         seed: seed of the random fallback.
         goal_key: the key written.
+        backend: as :class:`NearestFrontier`'s.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -394,9 +403,9 @@ class UtilityFrontier(_FrontierExplorer):
     def __init__(self, resolution: float, *, agent_radius: float = AGENT_RADIUS_M,
                  min_distance: float = MIN_FRONTIER_DISTANCE_M, sensor_range: float = SENSOR_RANGE_M,
                  cluster_size: float = CLUSTER_SIZE_M, cost_floor: float = COST_FLOOR_M, seed: int = 0,
-                 goal_key: str = "goal") -> None:
+                 goal_key: str = "goal", backend: str = "auto") -> None:
         super().__init__(resolution, agent_radius=agent_radius, min_distance=min_distance, seed=seed,
-                         goal_key=goal_key)
+                         goal_key=goal_key, backend=backend)
         for name, value in (("sensor_range", sensor_range), ("cluster_size", cluster_size),
                             ("cost_floor", cost_floor)):
             if not value > 0:
@@ -409,4 +418,4 @@ class UtilityFrontier(_FrontierExplorer):
               agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return utility_frontier_cell(explored, obstacle, agent, cluster=self.cluster,
                                      sensor_radius=self.sensor_radius, cost_floor=self.cost_floor,
-                                     dilation=self.dilation, min_cells=self.min_cells)
+                                     dilation=self.dilation, min_cells=self.min_cells, backend=self.backend)
