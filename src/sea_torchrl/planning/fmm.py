@@ -1,7 +1,9 @@
 """Batched geodesic distance fields on occupancy grids: the planner's replacement for scikit-fmm.
 
 SemExp and Neural-SLAM (``fmm_planner.py``) call ``skfmm.distance`` once per map and step. Here one call
-solves a whole batch, on CPU or CUDA with the same code, and can re-solve from the previous field.
+solves a whole batch, on CPU or CUDA with the same code, and can re-solve from the previous field. On a CPU
+the sweeps run by default as the compiled loop of :mod:`~sea_torchrl.planning.fmm_kernel`, which follows the
+torch ops' schedule and rounding and gives the same field bit for bit (``backend``).
 
 **Discretisation.** The first-order upwind eikonal scheme of ``skfmm.distance(phi, dx=1, order=1)``, in
 cells: goal cells hold 0, and every other traversible cell the value ``u`` with ``(u - a)^2 + (u - b)^2 = 1``,
