@@ -493,8 +493,10 @@ class FMMController(TensorDictModuleBase):
         replan_interval: calls between the re-solves that relevant changes wait for; 1 = at once, None =
             only when stuck (see above).
         goal_key, action_key: the keys read and written.
-        backend: who runs the distance fields' sweeps, one of :data:`~sea_torchrl.backend.BACKENDS`
-            (:func:`~sea_torchrl.planning.fmm.fmm_distance`: the same fields either way).
+        backend: who runs the per-step grid work (window updates, inflation, waypoint search: the loops of
+            :mod:`~sea_torchrl.planning.controller_kernel` on a CPU) and the distance fields' sweeps
+            (:func:`~sea_torchrl.planning.fmm.fmm_distance`), one of :data:`~sea_torchrl.backend.BACKENDS`;
+            the same actions either way.
 
     Examples:
         >>> from tensordict import TensorDict
