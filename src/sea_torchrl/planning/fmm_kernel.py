@@ -28,6 +28,7 @@ import numba
 import numpy as np
 
 from sea_torchrl.kernel_math import fma32
+from sea_torchrl.planning import fmm
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -82,8 +83,8 @@ def _commit(u, fam, k, h, w, m0, m1, new, tol, changed):
         changed[r - 1, c - 1] = lowered
 
 
-#: As ``fmm._BIG``: the padded field's finite infinity (a literal, so that the kernel compiles standalone).
-_BIG = np.float32(1e30)
+#: The padded field's finite infinity, as the torch path's (a float32 global: numba freezes it as a constant).
+_BIG = np.float32(fmm._BIG)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -130,9 +131,6 @@ def sweep_to_fixed_point(u, pen, seeds, max_sweeps, tol, chunks):
         max_sweeps: cap on sweeps; negative for none.
         tol: float32 cells; a cell lowered by at most this is not marked changed.
         chunks: number of map chunks run in parallel (1 .. N).
-
-    Returns:
-        The number of sweeps done.
     """
     h, w, n = u.shape[0] - 2, u.shape[1] - 2, u.shape[2]
     top = h + w
@@ -187,4 +185,3 @@ def sweep_to_fixed_point(u, pen, seeds, max_sweeps, tol, chunks):
                     if c < w - 1:
                         dirty[r, c + 1] = True
         fam, count = 1 - fam, count + 1
-    return count
