@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import math
+import warnings
 
+import numpy as np
 import pytest
 import torch
 
 from sea_torchrl.categories import CLASS_INDEX, FLOOR, NUM_CLASSES, WALL
+from sea_torchrl.sim import torch_random_kernel
 from sea_torchrl.sim.segmentation import (
     SIMILAR_CLASS_GROUPS,
     SIMILAR_COUNT,
@@ -113,6 +116,7 @@ def _tile_ids(oy: int, ox: int, size: int) -> torch.Tensor:
 
 @pytest.mark.parametrize("knobs", [
     {"region_prob": 0.5}, {"confusion_prob": 0.7}, {"boundary_prob": 0.4}, {"boundary_prob": 1.0},
+    {"boundary_prob": 0.001}, {"region_prob": 0.5, "boundary_prob": 0.3},
     {"region_prob": 0.5, "confusion_prob": 0.3, "boundary_prob": 0.3, "flip_prob": 0.05,
      "missing_prob": 0.05},
 ])
@@ -126,7 +130,32 @@ def test_kernel_and_torch_backends_give_the_same_labels(knobs):
                                         backend=backend)
         out.append(labels)
     assert torch.equal(out[0], out[1])
-    assert not torch.equal(out[0], semantic)
+    # Below 1/512 the bleed rounds to no pixel at all (its bytes are still drawn).
+    assert torch.equal(out[0], semantic) == (knobs == {"boundary_prob": 0.001})
+
+
+@pytest.mark.parametrize("side", [0, 1, 2, 3])
+@pytest.mark.parametrize("threshold", [1, 77, 255, 256])
+def test_label_kernel_bleeds_from_each_side_as_the_torch_ops(side, threshold):
+    # Every frame bleeds from one side (0 left, 1 right, 2 above, 3 below), on an odd-sized image so that
+    # both edges and the tile grid's last partial tile are exercised; the coins compare as ``< threshold``.
+    from sea_torchrl.sim import segmentation as seg
+    from sea_torchrl.sim.segmentation_kernel import corrupt_labels
+
+    n, h, w, size = 3, 21, 37, 5
+    gen = torch.Generator().manual_seed(side * 1000 + threshold)
+    semantic = torch.randint(0, NUM_CLASSES, (n, h, w), generator=gen, dtype=torch.uint8)
+    semantic[:, 4:9, 10:20] = 0  # void stays void under misreads
+    offset, tile = seg._draw_regions(semantic, 0.5, size, gen)
+    relabel = seg._draw_confusion(n, 0.6, gen, semantic.device)
+    coins = torch.randint(0, 256, (n, h, w), generator=gen, dtype=torch.uint8)
+    sides = torch.full((n,), side)
+    expected = seg._bleed(seg._confuse(seg._misread_regions(semantic, offset, tile, size), relabel), sides,
+                          coins if threshold < 256 else None, threshold)
+    out, scratch = torch.empty_like(semantic), torch.empty_like(semantic)
+    corrupt_labels(semantic.numpy(), tile.numpy(), offset.numpy(), size, relabel.numpy(), sides.numpy(),
+                   coins.numpy(), np.uint8(threshold - 1), True, True, True, scratch.numpy(), out.numpy())
+    assert torch.equal(out, expected)
 
 
 def test_similar_table_matches_the_groups():
@@ -260,10 +289,211 @@ def test_bad_knobs_and_inputs_raise():
         corrupt_observation(depth, semantic, {"flip_prob": 0.1}, gen)
 
 
-def test_random_words_are_the_from_to_draw_and_leave_the_same_generator_state():
+CPU = torch.device("cpu")
+
+
+def from_to_words(count: int, generator: torch.Generator) -> torch.Tensor:
+    """The reference: torch's own from-to draw that random_words reproduces."""
+    return torch.empty(count, dtype=torch.int64).random_(-(2**63), 2**63 - 1, generator=generator)
+
+
+def engine_counters(generator: torch.Generator) -> tuple[int, int]:
+    """(left, next) of a CPU generator's Mersenne Twister (bytes 8:12 and 16:24 of its state)."""
+    raw = generator.get_state().numpy()
+    return int(raw[8:12].view(np.int32)[0]), int(raw[16:24].view(np.uint64)[0])
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_random_words_are_the_from_to_draw_and_leave_the_same_generator_state(backend):
     for count in (1, 7, 4096, 131072):
         fast_gen, ref_gen = torch.Generator().manual_seed(count), torch.Generator().manual_seed(count)
-        fast = random_words(count, fast_gen, torch.device("cpu"))
-        ref = torch.empty(count, dtype=torch.int64).random_(-(2**63), 2**63 - 1, generator=ref_gen)
+        fast = random_words(count, fast_gen, CPU, backend)
+        ref = from_to_words(count, ref_gen)
         assert torch.equal(fast, ref)
         assert torch.equal(fast_gen.get_state(), ref_gen.get_state())
+
+
+def test_random_words_kernel_matches_torch_from_any_engine_position():
+    # Engine outputs drawn before (one per int32): 0 leaves a fresh generator (left 1, next 0), 1 and 625
+    # a block just begun (left 624), 624 the last word of a block drawn (left 1: the next output twists),
+    # the others odd and even places mid-block. Counts (words, 2 outputs each) of 0, 1, ending on and
+    # crossing block boundaries (624 outputs per block).
+    befores = (0, 1, 624, 625, 311, 312, 1247)
+    counts = (0, 1, 2, 311, 312, 313, 623, 624, 625, 1249, 5001)
+    lefts = set()
+    for seed in (0, 1, 2**40 + 3):
+        for before in befores:
+            for count in counts:
+                ours, ref = torch.Generator().manual_seed(seed), torch.Generator().manual_seed(seed)
+                for gen in (ours, ref):
+                    torch.empty(before, dtype=torch.int32).random_(generator=gen)
+                lefts.add(engine_counters(ours)[0])
+                words = torch_random_kernel.int64_words(count, ours)
+                assert torch.equal(words, from_to_words(count, ref)), (seed, before, count)
+                assert torch.equal(ours.get_state(), ref.get_state()), (seed, before, count)
+    assert {1, 624, 2} <= lefts  # the positions the comment promises were reached
+    # random_words takes this path on a CPU (and in the doctests of both modules).
+    gen, ref = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+    assert torch.equal(random_words(999, gen, CPU, "kernel"), from_to_words(999, ref))
+    assert torch.equal(gen.get_state(), ref.get_state())
+
+
+def untemper(y: int) -> int:
+    """The MT19937 state word that tempers to ``y`` (each tempering step inverted)."""
+    y ^= y >> 18
+    y ^= (y << 15) & 0xEFC60000
+    x = y
+    for _ in range(5):  # y ^= (y << 7) & mask, inverted 7 bits at a time
+        x = y ^ ((x << 7) & 0x9D2C5680)
+    y = x & 0xFFFFFFFF
+    x = y
+    for _ in range(3):  # y ^= y >> 11, inverted 11 bits at a time
+        x = y ^ (x >> 11)
+    return x
+
+
+def twisted_first(mt: list[int]) -> int:
+    """Word 0 of MT19937's next block, from the current block ``mt`` (624 words)."""
+    y = (mt[0] & 0x80000000) | (mt[1] & 0x7FFFFFFF)
+    return mt[397] ^ (y >> 1) ^ (0x9908B0DF if y & 1 else 0)
+
+
+@pytest.mark.parametrize(("left", "next_"), [(3, 622), (4, 621), (2, 623)])
+def test_the_all_ones_draw_becomes_minus_two_to_the_63(left, next_):
+    # The one draw where the from-to word is not the full-range word with its top bit flipped: r = 2**64 - 1
+    # (two all-ones outputs in a row), whose word is -2**63 (the flip gives 2**63 - 1). A crafted state
+    # makes the next two outputs all ones: at an even and an odd `next` (the kernel's two buffer offsets),
+    # and across a twist (the last word of a block, then word 0 of the next, set through word 397).
+    ones = untemper(0xFFFFFFFF)
+    base = torch.Generator().manual_seed(11)
+    torch.empty(5, dtype=torch.int32).random_(generator=base)
+    state = base.get_state()
+    raw = state.numpy()
+    mt = raw[24 : 24 + 8 * 624].view(np.uint64)
+    mt[next_:] = ones
+    if left == 2:
+        mt[397] = 0
+        mt[397] = ones ^ twisted_first([int(v) for v in mt])
+    raw[8:12].view(np.int32)[0], raw[16:24].view(np.uint64)[0] = left, next_
+    expected = None
+    for backend in ("torch", "auto"):
+        ref, gen = torch.Generator(), torch.Generator()
+        ref.set_state(state)
+        gen.set_state(state)
+        words = random_words(3, gen, CPU, backend)
+        expected = from_to_words(3, ref)
+        assert torch.equal(words, expected), backend
+        assert torch.equal(gen.get_state(), ref.get_state()), backend
+    assert int(expected[0]) == -(2**63)
+
+
+def test_word_assembly_is_the_from_to_arithmetic():
+    # torch: word = -2**63 + (r % (2**64 - 1)), r = first << 32 | second (as uint64 bits here).
+    gen = torch.Generator().manual_seed(2)
+    pairs = torch.randint(0, 2**32, (200, 2), generator=gen).tolist()
+    pairs += [[0xFFFFFFFF, 0xFFFFFFFF], [0xFFFFFFFF, 0xFFFFFFFE], [0x7FFFFFFF, 0xFFFFFFFF], [0, 0],
+              [0x80000000, 0]]
+    for first, second in pairs:
+        r = first << 32 | second
+        expected = (-(2**63) + r % (2**64 - 1)) % 2**64
+        assert int(torch_random_kernel.word(np.uint32(first), np.uint32(second))) == expected
+        # The same from two untempered state words read as one little-endian uint64.
+        pair = np.uint64(untemper(first) | untemper(second) << 32)
+        assert int(torch_random_kernel.word_of_pair(pair)) == expected
+
+
+def test_random_words_leave_unknown_generator_states_to_torch():
+    # A state off the engine's invariant (next + left == 625) is not one the kernel trusts: it draws
+    # nothing and random_words falls back to torch's call.
+    base = torch.Generator().manual_seed(4)
+    state = base.get_state()
+    raw = state.numpy()
+    raw[8:12].view(np.int32)[0], raw[16:24].view(np.uint64)[0] = 5, 3
+    gen, ref = torch.Generator(), torch.Generator()
+    gen.set_state(state)
+    ref.set_state(state)
+    assert torch_random_kernel.int64_words(10, gen) is None
+    assert torch.equal(gen.get_state(), state)
+    assert torch.equal(random_words(700, gen, CPU), from_to_words(700, ref))
+    assert torch.equal(gen.get_state(), ref.get_state())
+    assert not torch_random_kernel.fill_words(np.zeros(100, np.uint8), np.zeros(1, np.uint64))
+
+
+def test_random_words_fall_back_to_torch_when_the_self_check_fails(monkeypatch):
+    monkeypatch.setattr(torch_random_kernel, "_available", False)
+
+    def never(count, generator):
+        raise AssertionError("the kernel ran although its self-check failed")
+
+    monkeypatch.setattr(torch_random_kernel, "int64_words", never)
+    gen, ref = torch.Generator().manual_seed(6), torch.Generator().manual_seed(6)
+    assert torch.equal(random_words(1000, gen, CPU, "auto"), from_to_words(1000, ref))
+    assert torch.equal(gen.get_state(), ref.get_state())
+    depth, semantic = frames(seed=1)
+    labels = [corrupt_observation(depth, semantic, SegmentationNoise(), torch.Generator().manual_seed(3),
+                                  backend=backend)[1] for backend in ("auto", "torch")]
+    assert torch.equal(labels[0], labels[1])
+
+
+def test_the_self_check_runs_once_and_warns_once_when_it_fails(monkeypatch):
+    calls = []
+
+    def fails() -> bool:
+        calls.append(1)
+        return False
+
+    monkeypatch.setattr(torch_random_kernel, "_available", None)
+    monkeypatch.setattr(torch_random_kernel, "_reproduces_torch", fails)
+    with pytest.warns(RuntimeWarning, match="does not reproduce"):
+        assert not torch_random_kernel.available()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not torch_random_kernel.available()
+    assert len(calls) == 1
+
+    def raises() -> bool:
+        raise RuntimeError("a new state layout")
+
+    monkeypatch.setattr(torch_random_kernel, "_available", None)
+    monkeypatch.setattr(torch_random_kernel, "_reproduces_torch", raises)
+    with pytest.warns(RuntimeWarning, match="a new state layout"):
+        assert not torch_random_kernel.available()
+
+
+def test_the_self_check_passes_on_this_torch():
+    assert torch_random_kernel.generator_state_bytes() == torch_random_kernel.STATE_BYTES
+    assert torch_random_kernel._reproduces_torch()
+    assert torch_random_kernel.available()
+
+
+def test_auto_and_torch_backends_give_the_same_noise_and_generator_state(monkeypatch):
+    # A realistic batch: 8 frames of 128 x 128 labels, every default knob on (the bleed draws its bytes
+    # with random_words), depth noise on too; the kernel must be the path auto takes.
+    gen = torch.Generator().manual_seed(21)
+    coarse = torch.randint(0, NUM_CLASSES, (8, 16, 16), generator=gen, dtype=torch.uint8)
+    semantic = coarse.repeat_interleave(8, 1).repeat_interleave(8, 2).contiguous()
+    depth = torch.rand((8, 1, 128, 128), generator=gen) * 5.0
+    noise = SegmentationNoise(depth_noise_std=0.05)
+    calls = []
+    kernel_words = torch_random_kernel.int64_words
+
+    def counted(count, generator):
+        calls.append(count)
+        return kernel_words(count, generator)
+
+    monkeypatch.setattr(torch_random_kernel, "int64_words", counted)
+    results = []
+    for backend in ("auto", "torch"):
+        g = torch.Generator().manual_seed(8)
+        torch.rand(333, generator=g)  # the engine mid-block, as in a running simulation
+        d, s = corrupt_observation(depth, semantic, noise, g, max_depth=4.5, backend=backend)
+        results.append((d, s, g.get_state()))
+    assert calls == [8 * 128 * 128 // 8]
+    (d0, s0, g0), (d1, s1, g1) = results
+    assert torch.equal(s0, s1) and torch.equal(d0, d1) and torch.equal(g0, g1)
+    assert not torch.equal(s0, semantic)
+
+
+def test_random_words_reject_an_unknown_backend():
+    with pytest.raises(ValueError, match="backend"):
+        random_words(4, torch.Generator(), CPU, "numpy")

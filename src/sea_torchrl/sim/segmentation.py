@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 
 from sea_torchrl.backend import kernel_threads, use_kernel
@@ -170,8 +171,10 @@ def corrupt_observation(
         generator: the source of all randomness, on the inputs' device.
         max_depth: if given, noisy depths beyond it (metres) read 0, as out-of-range readings do.
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the per-pixel label work with torch ops
-            or, on a CPU, in one pass of :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`
-            (the same draws, the same labels).
+            or, on a CPU, in one pass of :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`,
+            and the boundary bleed's random bytes from torch's ``random_`` or, on a CPU, torch's
+            generator reproduced by :mod:`~sea_torchrl.sim.torch_random_kernel` (the same draws, the
+            same labels, the same generator state).
 
     Returns:
         ``(depth, semantic)`` of the input shapes and dtypes.
@@ -215,7 +218,7 @@ def _corrupt_labels(
     if noise.confusion_prob > 0:
         confusion = _draw_confusion(n, noise.confusion_prob, generator, semantic.device)
     if noise.boundary_prob > 0:
-        bleed = _draw_bleed(semantic, noise.boundary_prob, generator)
+        bleed = _draw_bleed(semantic, noise.boundary_prob, generator, backend)
     if regions is None and confusion is None and bleed is None:
         return semantic
     if use_kernel(backend, semantic.device):
@@ -223,19 +226,18 @@ def _corrupt_labels(
 
         kernel_threads()
         # Stand-ins for the inputs of switched-off stages (the kernel never reads them).
-        empty, none = torch.zeros((1, 1, 1), dtype=torch.uint8), torch.zeros((1, 1), dtype=torch.int64)
-        tile, tile_row, tile_col = empty, none, none
-        if regions is not None:
-            offset, tile = regions
-            tile_row, tile_col = _tile_index(offset, noise.region_size, h, w)
-        side, random, threshold = bleed if bleed is not None else (none[0], empty, 0)
-        random = random if random is not None else empty
+        empty, none = torch.zeros((1, 1, 1), dtype=torch.uint8), torch.zeros((1, 2), dtype=torch.int64)
+        offset, tile = regions if regions is not None else (none, empty)
+        side, coins, threshold = bleed if bleed is not None else (none[0], empty, 0)
+        use_bleed = threshold > 0  # below 1/512 no pixel bleeds (the draws are made all the same)
+        if use_bleed and coins is None:  # every pixel bleeds: any byte is at most 255
+            coins = torch.zeros_like(semantic)
         relabel = confusion if confusion is not None else empty[0]
         out = torch.empty_like(semantic)
-        scratch = torch.empty_like(semantic) if bleed is not None else empty
-        corrupt_labels(semantic.numpy(), tile.numpy(), tile_row.numpy(), tile_col.numpy(), relabel.numpy(),
-                       side.numpy(), random.numpy(), threshold, regions is not None, confusion is not None,
-                       bleed is not None, scratch.numpy(), out.numpy())
+        scratch = torch.empty_like(semantic) if use_bleed else empty
+        corrupt_labels(semantic.numpy(), tile.numpy(), offset.numpy(), noise.region_size, relabel.numpy(),
+                       side.numpy(), coins.numpy(), np.uint8(max(threshold, 1) - 1), regions is not None,
+                       confusion is not None, use_bleed, scratch.numpy(), out.numpy())
         return out
     labels = semantic
     if regions is not None:
@@ -379,11 +381,12 @@ def _misread_regions(
 
 
 def _draw_bleed(
-    semantic: torch.Tensor, p: float, generator: torch.Generator
+    semantic: torch.Tensor, p: float, generator: torch.Generator, backend: str = "auto"
 ) -> tuple[torch.Tensor, torch.Tensor | None, int]:
     """Per frame one direction (n,) int64 (0 from the left, 1 right, 2 above, 3 below), one random byte per
     pixel (n, h, w) uint8 (None when every pixel bleeds) and the threshold (p in steps of 1/256) below
-    which a pixel takes its neighbour's label."""
+    which a pixel takes its neighbour's label. ``backend`` picks how :func:`random_words` draws the bytes
+    (the same bytes either way)."""
     n, h, w = semantic.shape
     dev = semantic.device
     side = torch.randint(4, (n,), generator=generator, device=dev)
@@ -391,25 +394,48 @@ def _draw_bleed(
     if threshold >= 256:
         return side, None, 256
     # Random bytes drawn as int64 words (8 pixels per generator call).
-    words = random_words(-(-semantic.numel() // 8), generator, dev)
+    words = random_words(-(-semantic.numel() // 8), generator, dev, backend)
     return side, words.view(torch.uint8)[: semantic.numel()].view(n, h, w), threshold
 
 
-def random_words(count: int, generator: torch.Generator, device: torch.device) -> torch.Tensor:
+def random_words(
+    count: int, generator: torch.Generator, device: torch.device, backend: str = "auto"
+) -> torch.Tensor:
     """(count,) int64 ``torch.empty(count).random_(-2**63, 2**63 - 1, generator=generator)``: one 64-bit
-    draw per word.
+    draw per word, and the generator left in the state that call leaves.
 
-    On a CPU the same words come faster from the full 64-bit range: for a from-to range torch takes every
-    draw modulo the range (2**64 - 1 here), which costs more than the draw, and the full range skips it.
-    Both consume one 64-bit number per word, so the generator ends in the same state, and the words differ
-    only in their top bit, except the draw 2**64 - 1, mapped back. Other devices run the from-to call.
+    On a CPU, unless ``backend`` is ``"torch"``, the words come from
+    :func:`~sea_torchrl.sim.torch_random_kernel.int64_words`, torch's Mersenne Twister run in a compiled
+    loop on the generator's state (3-4x faster than torch's serial per-word loop); it is used only once a
+    self-check has found it reproduces this torch's generator (else a warning, and the torch path).
+
+    The torch path on a CPU draws the same words faster from the full 64-bit range: for a from-to range
+    torch takes every draw modulo the range (2**64 - 1 here), which costs more than the draw, and the full
+    range skips it. Both consume one 64-bit number per word, so the generator ends in the same state, and
+    the words differ only in their top bit, except the draw 2**64 - 1, mapped back. Other devices run the
+    from-to call.
+
+    Args:
+        count: number of words, >= 0.
+        generator: the source of randomness, on ``device``.
+        device: where the words go.
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS` (the same words on every one).
 
     Examples:
         >>> a, b = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
         >>> fast = random_words(1000, a, torch.device("cpu"))
         >>> torch.equal(fast, torch.empty(1000, dtype=torch.int64).random_(-2**63, 2**63 - 1, generator=b))
         True
+        >>> torch.equal(a.get_state(), b.get_state())
+        True
     """
+    if use_kernel(backend, device):
+        from sea_torchrl.sim import torch_random_kernel  # noqa: PLC0415 - numba loads slowly
+
+        if torch_random_kernel.available():
+            words = torch_random_kernel.int64_words(count, generator)
+            if words is not None:  # None: a generator state it does not know (nothing drawn)
+                return words
     words = torch.empty(count, dtype=torch.int64, device=device)
     if device.type != "cpu":
         return words.random_(-(2**63), 2**63 - 1, generator=generator)
