@@ -388,7 +388,7 @@ class RayCaster:
             self.camera.image_height - low,
             tables.inv_up[:, 0].numpy(), np.float32(tables.row_shift), tables.ceil_gain[0, 0].numpy(),
             grids.ceiling_rows, np.float32(self.camera.mount_height), np.float32(HEIGHT_TOLERANCE),
-            depth.numpy().transpose(0, 2, 1), semantic.numpy().transpose(0, 2, 1),
+            depth.numpy(), semantic.numpy(),
         )
 
     def _check_inputs(self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor) -> int:

@@ -34,8 +34,8 @@ def render_columns(
     scene_base, rise, sample_cells, row_gain, front, in_range, up, low_start, inv_up_low, row_shift,
     ceil_gain, ceiling_rows, mount, tolerance, depth, labels,
 ):  # pragma: no cover - compiled; tested through RayCaster against the torch path
-    """Depth and labels of every pixel, written into ``depth`` and ``labels``, (n, w, h) column-major views
-    of the (n, h, w) images (a column's pixels are then written one after the other).
+    """Depth and labels of every pixel, written into ``depth`` (n, h, w) float32 and ``labels`` (n, h, w)
+    uint8, both C-contiguous.
 
     ``cells`` (P*(H+2)*(W+2),) float32 and ``codes``, the same memory as int32, are the bordered packed
     grids of ``render._Grids``; ``decor_id`` and ``decor`` its decorations. Per env ``i``:
@@ -45,8 +45,13 @@ def render_columns(
     Per column ``c`` and sample ``k``: ``sample_cells[c, k]``, ``row_gain[c, k]``, ``front[c, k]``
     float32 (``render._Tables.by_column``) and ``in_range`` (w,) int64. Per row ``r``: ``up`` (h,)
     float32, and for the rows ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
+
+    The pixels are written through flat views with unsigned indices: numba then drops the negative-index
+    wraparound and the stride multiply of every access (14 % of the render at N = 64).
     """
-    n, w, h = depth.shape
+    n, h, w = depth.shape
+    depth_flat, labels_flat = depth.reshape(n * h * w), labels.reshape(n * h * w)
+    row_step = np.uint64(w)
     f_h = np.float32(h)
     zero = np.float32(0.0)
     half = np.float32(-0.5)
@@ -59,7 +64,8 @@ def render_columns(
         r0, c0, base = start_row[i], start_col[i], scene_base[i]
         gain = ceil_gain[c]
         ray = (r0, c0, s, co, base, grid_cols, max_row, max_col)
-        column_depth, column_labels = depth[i, c], labels[i, c]
+        pixel = np.uint64(i * h * w + c)  # flat index of the column's top pixel
+        cells_k, gain_k, front_k = sample_cells[c], row_gain[c], front[c]
         y = h  # rows [y, h) are covered
         # Ceiling sample of row y - 1, once y is a ceiling row: every uncovered row then sees the ceiling
         # (if over an interior cell) as soon as the march passes it, whatever lies behind (one check).
@@ -75,52 +81,55 @@ def render_columns(
                 settled = True
                 interior = True
                 for r in range(y):
-                    if not _sees_ceiling(k, rise[i], up[r], gain, half, ray, c, codes, sample_cells):
+                    if not _sees_ceiling(k, rise[i], up[r], gain, half, ray, cells_k, codes):
                         interior = False
                         break
                 if interior:
                     for r in range(y):
-                        column_depth[r] = rise[i] / up[r]
-                        column_labels[r] = _CEILING
+                        at = pixel + np.uint64(r) * row_step
+                        depth_flat[at] = rise[i] / up[r]
+                        labels_flat[at] = _CEILING
                     y = 0
                     break
-            cell = _cell(k, ray, c, sample_cells)
-            rel = cells[cell]
-            q = min(max(fma32(rel, row_gain[c, k], row_shift), zero), f_h)
+            cell = _cell(k, ray, cells_k)
+            rel = cells[np.uint64(cell)]
+            q = min(max(fma32(rel, gain_k[np.uint64(k)], row_shift), zero), f_h)
             top_row = np.int64(q)
             if top_row < y:
                 # Entered through the near face when higher than the sample before, else onto its top.
-                face = front[c, k] if k == 0 or rel - previous > tolerance else zero
-                code = np.int64(codes[cell] & 255)
+                face = front_k[np.uint64(k)] if k == 0 or rel - previous > tolerance else zero
+                code = np.int64(codes[np.uint64(cell)] & 255)
                 for r in range(top_row, y):
+                    at = pixel + np.uint64(r) * row_step
                     d = face
                     if r >= low_start:
-                        d = max(d, rel * inv_up_low[r - low_start])
+                        d = max(d, rel * inv_up_low[np.uint64(r - low_start)])
                     label = code
-                    if r < ceiling_rows and _sees_ceiling(k, rise[i], up[r], gain, half, ray, c, codes,
-                                                          sample_cells):
-                        column_depth[r] = rise[i] / up[r]
-                        column_labels[r] = _CEILING
+                    if r < ceiling_rows and _sees_ceiling(k, rise[i], up[r], gain, half, ray, cells_k,
+                                                          codes):
+                        depth_flat[at] = rise[i] / up[r]
+                        labels_flat[at] = _CEILING
                         continue
                     if label >= _DECOR:
                         row = decor_id[cell]
                         z = d * up[r] + mount
                         in_band = decor[row, 0] <= z <= decor[row, 1]
                         label = np.int64(decor[row, 2]) if in_band else label - _DECOR
-                    column_depth[r] = d
-                    column_labels[r] = label
+                    depth_flat[at] = d
+                    labels_flat[at] = label
                 y = top_row
                 if 0 < y <= ceiling_rows:
                     j_low = _ceiling_sample(rise[i], up[y - 1], gain, half)
             previous = rel
             k += 1
         for r in range(y):  # never hit within range: nothing, or the ceiling
-            column_depth[r] = zero
-            column_labels[r] = 0
-            if r < ceiling_rows and _sees_ceiling(k_end, rise[i], up[r], gain, half, ray, c, codes,
-                                                  sample_cells):
-                column_depth[r] = rise[i] / up[r]
-                column_labels[r] = _CEILING
+            at = pixel + np.uint64(r) * row_step
+            depth_flat[at] = zero
+            labels_flat[at] = 0
+            if r < ceiling_rows and _sees_ceiling(k_end, rise[i], up[r], gain, half, ray, cells_k,
+                                                  codes):
+                depth_flat[at] = rise[i] / up[r]
+                labels_flat[at] = _CEILING
 
 
 @numba.njit(cache=True, inline="always")
@@ -130,20 +139,22 @@ def _ceiling_sample(rise, up, gain, half):
 
 
 @numba.njit(cache=True, inline="always")
-def _sees_ceiling(hit, rise, up, gain, half, ray, c, codes, sample_cells):
-    """Whether a row of column ``c`` (rising ``up``) meets the ceiling plane ``rise`` m above the camera
-    before its hit sample ``hit``, over an interior cell (class code not 0): the torch path's test."""
+def _sees_ceiling(hit, rise, up, gain, half, ray, cells_k, codes):
+    """Whether a row of a column (rising ``up``; ``cells_k`` its samples' distances) meets the ceiling
+    plane ``rise`` m above the camera before its hit sample ``hit``, over an interior cell (class code not
+    0): the torch path's test."""
     j = _ceiling_sample(rise, up, gain, half)
-    return j < hit and codes[_cell(j, ray, c, sample_cells)] & 255 != 0
+    return j < hit and codes[np.uint64(_cell(j, ray, cells_k))] & 255 != 0
 
 
 @numba.njit(cache=True, inline="always")
-def _cell(k, ray, c, sample_cells):
-    """Flat index in the bordered grids of sample ``k`` of column ``c``: the same float32 steps as
+def _cell(k, ray, cells_k):
+    """Flat index in the bordered grids of sample ``k`` of a column (``cells_k`` (K+1,) float32 its
+    samples' distances in cells, ``sample_cells[c]``): the same float32 steps as
     ``RayCaster._sample_columns`` (grid coordinates clamped onto the border ring, then truncated)."""
     r0, c0, s, co, base, grid_cols, max_row, max_col = ray
     zero = np.float32(0.0)
-    dk = sample_cells[c, k]
+    dk = cells_k[np.uint64(k)]
     gr = min(max(fma32(dk, s, r0), zero), max_row)
     gc = min(max(fma32(dk, co, c0), zero), max_col)
     return base + np.int64(gr) * grid_cols + np.int64(gc)
