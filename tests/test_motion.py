@@ -86,3 +86,29 @@ def test_wrap_angle_range():
     wrapped = wrap_angle(theta)
     assert (wrapped >= -math.pi).all() and (wrapped < math.pi).all()
     assert torch.allclose(torch.cos(wrapped), torch.cos(theta), atol=1e-5)
+
+
+def test_kernel_moves_agents_exactly_as_the_torch_ops():
+    # Random navigable grids, poses (some on cell borders, some at headings of +-pi), actions, cell sizes
+    # and steps: the compiled loop must round every product and sum as the separate torch ops do.
+    gen = torch.Generator().manual_seed(0)
+    moved = blocked = 0
+    for trial in range(60):
+        p, h, w, n = 3, 60, 70, 64
+        res = (0.05, 0.0375, 0.1, 0.025)[trial % 4]
+        nav = torch.rand(p, h, w, generator=gen) > 0.3
+        pose = torch.rand(n, 3, generator=gen) * torch.tensor([w * res, h * res, 2 * math.pi])
+        pose[:, 2] -= math.pi
+        if trial % 5 == 0:
+            pose[:, 2] = torch.tensor([math.pi, -math.pi, math.pi - 1e-7, -math.pi + 1e-7] * (n // 4))
+        if trial % 7 == 0:
+            pose[:, :2] = torch.round(pose[:, :2] / res) * res
+        action = torch.randint(3, (n,), generator=gen)
+        scene = torch.randint(p, (n,), generator=gen)
+        step, turn = (0.25, 0.1, 0.3)[trial % 3], math.radians((30, 10, 45)[trial % 3])
+        out = [step_agents(pose, action, nav, scene, res, forward_step=step, turn_angle=turn, backend=b)
+               for b in ("torch", "kernel")]
+        assert torch.equal(out[0][0], out[1][0]) and torch.equal(out[0][1], out[1][1])
+        moved += int(((out[0][0][:, :2] != pose[:, :2]).any(1)).sum())
+        blocked += int(out[0][1].sum())
+    assert moved > 500 and blocked > 500  # both outcomes exercised

@@ -59,7 +59,7 @@ class IndoorExplorationEnv(EnvBase):
         scene_order: ``"random"`` (a seeded draw per reset) or ``"cycle"`` (env ``i`` starts in scene
             ``i mod P`` and every reset moves it ``N`` scenes on, so a run visits the pool in a fixed order).
         start_pose: (N, 3) or (3,) float32 fixed start pose(s) instead of random ones; must be navigable.
-        backend: how rendering and label noise run, one of :data:`~sea_torchrl.backend.BACKENDS`
+        backend: how motion, rendering and label noise run, one of :data:`~sea_torchrl.backend.BACKENDS`
             (``auto``: the compiled kernels on a CPU, torch ops elsewhere; the observations are the same).
         seed: the env's seed (scenes, starts and noise draw from it).
         device: where the state and the observations live.
@@ -236,6 +236,7 @@ class IndoorExplorationEnv(EnvBase):
             self.scenes.resolution,
             forward_step=self.forward_step,
             turn_angle=self.turn_angle,
+            backend=self.backend,
         )
         if envs is None:
             self.pose.copy_(new_pose)

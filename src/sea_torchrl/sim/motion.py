@@ -16,7 +16,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
+
+from sea_torchrl.backend import use_kernel
 
 #: Action indices of the discrete action space (Habitat's order: forward, turn left, turn right).
 MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2
@@ -59,6 +62,7 @@ def step_agents(
     *,
     forward_step: float,
     turn_angle: float,
+    backend: str = "auto",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Apply discrete actions with collisions.
 
@@ -74,19 +78,31 @@ def step_agents(
         resolution: metres per cell.
         forward_step: metres per forward move.
         turn_angle: radians per turn.
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`: torch ops, or on a CPU the compiled loop
+            :func:`~sea_torchrl.sim.motion_kernel.step_poses` (the same poses and collisions).
 
     Returns:
         new pose (N, 3) float32 and collision (N,) bool.
     """
     x, y, theta = pose.unbind(-1)
+    cos_theta, sin_theta = torch.cos(theta), torch.sin(theta)
+    # Sub-steps of at most half a cell, so that no cell on the way is skipped.
+    k = max(1, math.ceil(forward_step / (0.5 * resolution)))
+    if use_kernel(backend, pose.device):
+        from sea_torchrl.sim.motion_kernel import step_poses  # noqa: PLC0415 - numba loads slowly
+
+        new_pose = torch.empty_like(pose)
+        collision = torch.empty(pose.shape[0], dtype=torch.bool)
+        step_poses(pose.numpy(), action.numpy(), cos_theta.numpy(), sin_theta.numpy(), navigable.numpy(),
+                   scene_idx.numpy(), np.float32(resolution), np.float32(forward_step),
+                   np.float32(turn_angle), k, new_pose.numpy(), collision.numpy())
+        return new_pose, collision
     forward = action == MOVE_FORWARD
     turn = torch.where(action == TURN_LEFT, turn_angle, 0.0) - torch.where(
         action == TURN_RIGHT, turn_angle, 0.0
     )
-    # Sub-steps of at most half a cell, so that no cell on the way is skipped.
-    k = max(1, math.ceil(forward_step / (0.5 * resolution)))
     frac = torch.arange(1, k + 1, device=pose.device, dtype=pose.dtype) / k
-    direction = torch.stack((torch.cos(theta), torch.sin(theta)), -1)  # (N, 2)
+    direction = torch.stack((cos_theta, sin_theta), -1)  # (N, 2)
     path = pose[:, None, :2] + (forward_step * frac)[None, :, None] * direction[:, None, :]  # (N, k, 2)
     free = is_navigable(navigable, scene_idx, path, resolution)
     # Number of leading free sub-steps: cumprod keeps ones until the first blocked sub-step.
