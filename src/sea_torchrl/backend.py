@@ -1,9 +1,13 @@
 """Which implementation a pipeline stage runs: vectorised torch ops, or a compiled CPU kernel.
 
-The renderer (:mod:`sea_torchrl.sim.render_kernel`) and the label noise
-(:mod:`sea_torchrl.sim.segmentation_kernel`) each have a numba kernel that computes, on a CPU, exactly
+The simulator's motion, renderer and label noise (:mod:`sea_torchrl.sim.motion_kernel`,
+:mod:`~sea_torchrl.sim.render_kernel`, :mod:`~sea_torchrl.sim.segmentation_kernel`, and the bleed bytes'
+:mod:`~sea_torchrl.sim.torch_random_kernel`), the mapping (:mod:`sea_torchrl.mapping.projection_kernel`,
+:mod:`~sea_torchrl.mapping.metrics_kernel`) and the planner (:mod:`sea_torchrl.planning.fmm_kernel`,
+:mod:`~sea_torchrl.planning.controller_kernel`) each have a numba kernel that computes, on a CPU, exactly
 what their torch ops compute, several times faster: the torch ops make several passes over full-size
-intermediate tensors, the kernels one. The torch ops are the only path on other devices.
+intermediate tensors, or many small dispatches, the kernels one. The torch ops are the only path on
+other devices.
 """
 
 from __future__ import annotations

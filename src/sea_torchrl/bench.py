@@ -1,12 +1,12 @@
 """``python -m sea_torchrl.bench suite=<name>``: speed and memory, always as ratios against a baseline run in
 the same process (or the same command), never as timed tests.
 
-Suites: ``sim`` (batched simulator vs SerialEnv), ``render`` (ray caster vs a naive one), ``mapping``
-(projection and fusion vs naive versions; on a CPU each mapping stage's kernel vs its torch ops; sim +
-mapping vs sim alone), ``planner`` (torch FMM vs a scikit-fmm loop, cold and warm; the controller inside
-nearest-frontier episodes vs scikit-fmm at every step, and the whole low-level pipeline's env-steps/s),
-``completion`` (completion + confidence nets per goal period for each preset, and the pipeline with
-completion on vs off).
+Suites: ``sim`` (batched simulator vs SerialEnv; on a CPU each simulator stage's kernel vs its torch
+ops), ``render`` (ray caster vs a naive one), ``mapping`` (projection and fusion vs naive versions; on a
+CPU each mapping stage's kernel vs its torch ops; sim + mapping vs sim alone), ``planner`` (torch FMM vs
+a scikit-fmm loop, cold and warm; the controller inside nearest-frontier episodes vs scikit-fmm at every
+step, and the whole low-level pipeline's env-steps/s), ``completion`` (completion + confidence nets per
+goal period for each preset, and the pipeline with completion on vs off).
 """
 
 from __future__ import annotations
@@ -48,9 +48,10 @@ ConfigStore.instance().store(name="bench_schema", node=BenchConfig)
 def run(cfg: BenchConfig) -> str:
     """The suite's markdown report."""
     if cfg.suite == "sim":
-        from sea_torchrl.benchmarks import sim
+        from sea_torchrl.benchmarks import sim, sim_stages
 
-        return sim.run(cfg, sizes=tuple(cfg.sizes), steps=cfg.steps)
+        stages = "\n\n" + sim_stages.run(cfg, sizes=(64,)) if cfg.device == "cpu" else ""
+        return sim.run(cfg, sizes=tuple(cfg.sizes), steps=cfg.steps) + stages
     if cfg.suite == "render":
         from sea_torchrl.benchmarks import render
 

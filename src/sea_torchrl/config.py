@@ -134,8 +134,8 @@ class RunConfig:
 
     seed: int = 0  # one seed, one result: scenes, starts, noise, networks
     device: str = "cpu"  # cpu or cuda (cuda:K also accepted)
-    # Renderer, label noise, mapping, controller and FMM sweeps: auto (their compiled CPU kernels on a CPU,
-    # torch ops elsewhere), torch (ops only) or kernel. The same numbers either way: a speed switch.
+    # Motion, renderer, label noise, mapping, controller and FMM sweeps: auto (their compiled CPU kernels on
+    # a CPU, torch ops elsewhere), torch (ops only) or kernel. The same numbers either way: a speed switch.
     backend: str = "auto"
     env: EnvConfig = field(default_factory=EnvConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)

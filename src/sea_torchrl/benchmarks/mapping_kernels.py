@@ -18,17 +18,14 @@ Examples:
 
 from __future__ import annotations
 
-import statistics
-import time
 from collections.abc import Callable
 
 import torch
 
+from sea_torchrl.benchmarks.backends import median_ms, table
 from sea_torchrl.config import RunConfig
 from sea_torchrl.envs import make_low_level_env
 from sea_torchrl.mapping import metrics, projection
-
-BACKENDS = ("torch", "kernel")
 
 
 def time_stages(
@@ -70,17 +67,9 @@ def time_stages(
                                                              b),
         "mapping + metrics step": step,
     }
-    times: dict[str, dict[str, list[float]]] = {name: {b: [] for b in BACKENDS} for name in stages}
-    for name, fn in stages.items():
-        for backend in BACKENDS:  # untimed: numba's first call loads the compiled kernel
-            fn(backend)
-        for _ in range(repeats):
-            for backend in BACKENDS:
-                begin = time.perf_counter()
-                fn(backend)
-                times[name][backend].append(time.perf_counter() - begin)
+    times = median_ms(stages, repeats)
     mapping.backend = "auto"
-    return {name: {b: statistics.median(t) * 1e3 for b, t in by.items()} for name, by in times.items()}
+    return times
 
 
 def run(cfg: RunConfig, sizes: tuple[int, ...] = (16, 64), warm_steps: int = 10, repeats: int = 30) -> str:
@@ -92,9 +81,5 @@ def run(cfg: RunConfig, sizes: tuple[int, ...] = (16, 64), warm_steps: int = 10,
         warm_steps: random low-level steps before timing (maps with content).
         repeats: timed rounds per stage; the median is reported.
     """
-    rows = ["| N | stage | torch ms | kernel ms | torch / kernel |", "|---:|---|---:|---:|---:|"]
-    for n in sizes:
-        for name, ms in time_stages(cfg, n, warm_steps, repeats).items():
-            rows.append(f"| {n} | {name} | {ms['torch']:.2f} | {ms['kernel']:.2f} | "
-                        f"{ms['torch'] / ms['kernel']:.1f}x |")
-    return "\n".join(rows)
+    rows = [(n, name, ms) for n in sizes for name, ms in time_stages(cfg, n, warm_steps, repeats).items()]
+    return table(rows)
