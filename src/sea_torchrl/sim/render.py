@@ -377,13 +377,16 @@ class RayCaster:
         phi = pose[:, 2:3] + tables.column_angle
         start = pose[:, :2] / self.resolution + 1.0
         rise = scenes.wall_height[scene_idx] - self.camera.mount_height
+        # Forward distance to the ceiling plane of each ceiling row, as _ceiling divides it (once per call,
+        # not once per pixel in the kernel).
+        ceiling_depth = rise[:, None] / tables.up[: grids.ceiling_rows]
         low = tables.inv_up.shape[0]
         kernel_threads()
         render_columns(
             grids.cells.numpy(), grids.cells.view(torch.int32).numpy(), grids.decor_id.numpy(),
             grids.decor.numpy(), hp, wp, start[:, 1].numpy(), start[:, 0].numpy(),
             torch.sin(phi).numpy(), torch.cos(phi).numpy(), (scene_idx * (hp * wp)).numpy(),
-            rise.numpy(), tables.by_column[0].numpy(), tables.by_column[1].numpy(),
+            ceiling_depth.numpy(), tables.by_column[0].numpy(), tables.by_column[1].numpy(),
             tables.by_column[2].numpy(), tables.in_range.numpy(), tables.up.numpy(),
             self.camera.image_height - low,
             tables.inv_up[:, 0].numpy(), np.float32(tables.row_shift), tables.ceil_gain[0, 0].numpy(),

@@ -31,7 +31,7 @@ _CEILING = 17
 @numba.njit(parallel=True, cache=True, nogil=True)
 def render_columns(
     cells, codes, decor_id, decor, grid_rows, grid_cols, start_row, start_col, sin_phi, cos_phi,
-    scene_base, rise, sample_cells, row_gain, front, in_range, up, low_start, inv_up_low, row_shift,
+    scene_base, ceiling_depth, sample_cells, row_gain, front, in_range, up, low_start, inv_up_low, row_shift,
     ceil_gain, ceiling_rows, mount, tolerance, depth, labels,
 ):  # pragma: no cover - compiled; tested through RayCaster against the torch path
     """Depth and labels of every pixel, written into ``depth`` (n, h, w) float32 and ``labels`` (n, h, w)
@@ -41,7 +41,8 @@ def render_columns(
     grids of ``render._Grids``; ``decor_id`` and ``decor`` its decorations. Per env ``i``:
     ``start_row/col`` (n,) float32 grid coordinates of the camera (bordered grid, cells),
     ``sin_phi/cos_phi`` (n, w) float32 of each column's world angle, ``scene_base`` (n,) int64 offset of
-    the env's bordered scene in ``cells``, ``rise`` (n,) float32 ceiling height above the camera (m).
+    the env's bordered scene in ``cells``, ``ceiling_depth`` (n, ceiling_rows) float32 the forward distance
+    (m) at which each ceiling row meets the ceiling plane (its height above the camera over ``up``).
     Per column ``c`` and sample ``k``: ``sample_cells[c, k]``, ``row_gain[c, k]``, ``front[c, k]``
     float32 (``render._Tables.by_column``) and ``in_range`` (w,) int64. Per row ``r``: ``up`` (h,)
     float32, and for the rows ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
@@ -66,12 +67,13 @@ def render_columns(
         ray = (r0, c0, s, co, base, grid_cols, max_row, max_col)
         pixel = np.uint64(i * h * w + c)  # flat index of the column's top pixel
         cells_k, gain_k, front_k = sample_cells[c], row_gain[c], front[c]
+        ceiling = ceiling_depth[i]
         y = h  # rows [y, h) are covered
         # Ceiling sample of row y - 1, once y is a ceiling row: every uncovered row then sees the ceiling
         # (if over an interior cell) as soon as the march passes it, whatever lies behind (one check).
         j_low = np.int64(2**62)
         if y <= ceiling_rows:
-            j_low = _ceiling_sample(rise[i], up[y - 1], gain, half)
+            j_low = _ceiling_sample(ceiling[y - 1], gain, half)
         settled = False
         previous = zero
         k_end = in_range[c]
@@ -81,13 +83,13 @@ def render_columns(
                 settled = True
                 interior = True
                 for r in range(y):
-                    if not _sees_ceiling(k, rise[i], up[r], gain, half, ray, cells_k, codes):
+                    if not _sees_ceiling(k, ceiling[r], gain, half, ray, cells_k, codes):
                         interior = False
                         break
                 if interior:
                     for r in range(y):
                         at = pixel + np.uint64(r) * row_step
-                        depth_flat[at] = rise[i] / up[r]
+                        depth_flat[at] = ceiling[r]
                         labels_flat[at] = _CEILING
                     y = 0
                     break
@@ -105,9 +107,9 @@ def render_columns(
                     if r >= low_start:
                         d = max(d, rel * inv_up_low[np.uint64(r - low_start)])
                     label = code
-                    if r < ceiling_rows and _sees_ceiling(k, rise[i], up[r], gain, half, ray, cells_k,
+                    if r < ceiling_rows and _sees_ceiling(k, ceiling[r], gain, half, ray, cells_k,
                                                           codes):
-                        depth_flat[at] = rise[i] / up[r]
+                        depth_flat[at] = ceiling[r]
                         labels_flat[at] = _CEILING
                         continue
                     if label >= _DECOR:
@@ -119,31 +121,32 @@ def render_columns(
                     labels_flat[at] = label
                 y = top_row
                 if 0 < y <= ceiling_rows:
-                    j_low = _ceiling_sample(rise[i], up[y - 1], gain, half)
+                    j_low = _ceiling_sample(ceiling[y - 1], gain, half)
             previous = rel
             k += 1
         for r in range(y):  # never hit within range: nothing, or the ceiling
             at = pixel + np.uint64(r) * row_step
             depth_flat[at] = zero
             labels_flat[at] = 0
-            if r < ceiling_rows and _sees_ceiling(k_end, rise[i], up[r], gain, half, ray, cells_k,
+            if r < ceiling_rows and _sees_ceiling(k_end, ceiling[r], gain, half, ray, cells_k,
                                                   codes):
-                depth_flat[at] = rise[i] / up[r]
+                depth_flat[at] = ceiling[r]
                 labels_flat[at] = _CEILING
 
 
 @numba.njit(cache=True, inline="always")
-def _ceiling_sample(rise, up, gain, half):
-    """Index of the first sample whose centre lies at or past the ceiling point of a row (rise / up m)."""
-    return max(np.int64(np.ceil(fma32(rise / up, gain, half))), np.int64(0))
+def _ceiling_sample(ceiling, gain, half):
+    """Index of the first sample whose centre lies at or past the ceiling point of a row (``ceiling`` m
+    ahead)."""
+    return max(np.int64(np.ceil(fma32(ceiling, gain, half))), np.int64(0))
 
 
 @numba.njit(cache=True, inline="always")
-def _sees_ceiling(hit, rise, up, gain, half, ray, cells_k, codes):
-    """Whether a row of a column (rising ``up``; ``cells_k`` its samples' distances) meets the ceiling
-    plane ``rise`` m above the camera before its hit sample ``hit``, over an interior cell (class code not
-    0): the torch path's test."""
-    j = _ceiling_sample(rise, up, gain, half)
+def _sees_ceiling(hit, ceiling, gain, half, ray, cells_k, codes):
+    """Whether a row of a column (``cells_k`` its samples' distances) meets the ceiling plane ``ceiling`` m
+    ahead, before its hit sample ``hit`` and over an interior cell (class code not 0): the torch path's
+    test."""
+    j = _ceiling_sample(ceiling, gain, half)
     return j < hit and codes[np.uint64(_cell(j, ray, cells_k))] & 255 != 0
 
 
