@@ -48,7 +48,7 @@ def render_columns(
     float32, and for the rows ``r >= low_start`` below the horizon ``inv_up_low`` (h - low_start,) float32.
 
     The pixels are written through flat views with unsigned indices: numba then drops the negative-index
-    wraparound and the stride multiply of every access (14 % of the render at N = 64).
+    wraparound and the stride multiply of every access (7-14 % of the render at N = 64).
     """
     n, h, w = depth.shape
     depth_flat, labels_flat = depth.reshape(n * h * w), labels.reshape(n * h * w)

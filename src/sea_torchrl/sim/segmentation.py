@@ -171,7 +171,7 @@ def corrupt_observation(
         generator: the source of all randomness, on the inputs' device.
         max_depth: if given, noisy depths beyond it (metres) read 0, as out-of-range readings do.
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the per-pixel label work with torch ops
-            or, on a CPU, in one pass of :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`,
+            or, on a CPU, in the compiled :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`,
             and the boundary bleed's random bytes from torch's ``random_`` or, on a CPU, torch's
             generator reproduced by :mod:`~sea_torchrl.sim.torch_random_kernel` (the same draws, the
             same labels, the same generator state).
@@ -209,9 +209,9 @@ def corrupt_observation(
 def _corrupt_labels(
     semantic: torch.Tensor, noise: SegmentationNoise, generator: torch.Generator, backend: str
 ) -> torch.Tensor:
-    """Region misreads, then confusions, then boundary bleed: draws first (in that order, with torch), then
-    the per-pixel work with torch ops or, on a CPU, in one pass of the compiled kernel."""
-    n, h, w = semantic.shape
+    """Region misreads, then confusions, then boundary bleed: draws first (in that order, from the one
+    generator), then the per-pixel work with torch ops or, on a CPU, in the compiled kernel."""
+    n = semantic.shape[0]
     regions = confusion = bleed = None
     if noise.region_prob > 0:
         regions = _draw_regions(semantic, noise.region_prob, noise.region_size, generator)
