@@ -15,8 +15,7 @@ import math
 import numba
 import numpy as np
 
-#: Action indices, as in ``motion`` (literals so that the kernel compiles standalone).
-_FORWARD, _LEFT, _RIGHT = 0, 1, 2
+from sea_torchrl.sim.motion import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 
 
 @numba.njit(cache=True, nogil=True)
@@ -40,7 +39,7 @@ def step_poses(
     for i in range(n):
         x, y, theta = pose[i, 0], pose[i, 1], pose[i, 2]
         a = action[i]
-        forward = a == _FORWARD
+        forward = a == MOVE_FORWARD
         reach = 0
         if forward:
             scene = navigable[scene_idx[i]]
@@ -53,7 +52,7 @@ def step_poses(
                 reach += 1
         dist = (forward_step * np.float32(reach)) / k32 if forward else zero
         collision[i] = forward and reach < substeps
-        turn = (turn_angle if a == _LEFT else zero) - (turn_angle if a == _RIGHT else zero)
+        turn = (turn_angle if a == TURN_LEFT else zero) - (turn_angle if a == TURN_RIGHT else zero)
         new_pose[i, 0] = x + dist * cos_theta[i]
         new_pose[i, 1] = y + dist * sin_theta[i]
         new_pose[i, 2] = _remainder(theta + turn + pi, two_pi) - pi
@@ -63,6 +62,6 @@ def step_poses(
 def _remainder(a, b):  # pragma: no cover - compiled; tested as above
     """``torch.remainder`` of float32 ``a`` by ``b > 0``: ``fmod`` (exact), moved into ``[0, b)``."""
     mod = np.fmod(a, b)
-    if mod != 0 and mod < 0:
+    if mod < 0:  # torch's test, (mod != 0) and (b < 0) != (mod < 0), for b > 0
         mod += b
     return mod
