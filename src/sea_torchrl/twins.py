@@ -1,0 +1,46 @@
+"""Every stage that has two implementations, torch ops and a compiled CPU kernel, giving the same numbers.
+
+:data:`TWINS` is the one table of those pairs. Each entry names the stage and its two bodies, which take the
+same arguments as the public dispatcher that picks between them (see :mod:`sea_torchrl.backend`). One
+test, ``tests/test_twins.py``, walks the table and checks every pair bit for bit on the inputs of
+``tests/twin_cases.py``; a pair added here without inputs there fails that test.
+
+Importing this module imports the kernels (numba): the package itself never needs to.
+
+Examples:
+    >>> names = [t.name for t in TWINS]
+    >>> len(names) == len(set(names))
+    True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Twin:
+    """One stage, two bodies: ``torch_impl(*args)`` and ``kernel_impl(*args)`` must agree bit for bit.
+
+    Attributes:
+        name: ``<subpackage>.<stage>``, unique; the key of its inputs in ``tests/twin_cases.py``.
+        torch_impl: the torch-ops body (any device; the reference).
+        kernel_impl: the numba CPU body, same signature (CPU tensors only).
+    """
+
+    name: str
+    torch_impl: Callable
+    kernel_impl: Callable
+
+
+def _table() -> tuple[Twin, ...]:
+    twins: list[Twin] = []
+    # --- sim (the simulator's twins are listed below this line)
+    # --- mapping (the mapping's twins are listed below this line)
+    # --- planning (the planner's twins are listed below this line)
+    return tuple(twins)
+
+
+#: Every torch-op / CPU-kernel pair of the package.
+TWINS: tuple[Twin, ...] = _table()
