@@ -8,9 +8,9 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 
 from sea_torchrl import train
-from sea_torchrl.completion.trainer import STATE_FILE, TrainingInterrupted
 from sea_torchrl.config import to_config
 from sea_torchrl.models.checkpoint import load_completion_checkpoint
+from sea_torchrl.runs import STATE_FILE, TrainingInterrupted
 
 
 def compose_train(*overrides):

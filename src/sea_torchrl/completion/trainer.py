@@ -35,11 +35,7 @@ Examples:
 
 from __future__ import annotations
 
-import json
 import math
-import time
-from collections import defaultdict
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,7 +44,6 @@ import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
-from sea_torchrl.atomic import atomic_write
 from sea_torchrl.completion.baselines import unseen_class_counts
 from sea_torchrl.completion.data import DataConfig, ensure_pairs, load_pairs
 from sea_torchrl.completion.evaluation import (
@@ -60,21 +55,26 @@ from sea_torchrl.completion.report import final_report, finite, markdown, score_
 from sea_torchrl.config import RunConfig, check
 from sea_torchrl.models.completion_ops import accuracy_target, completion_loss, confidence_loss
 from sea_torchrl.models.resnet_fcn import PRESETS, SIZE_MULTIPLE, CompletionNet, ConfidenceNet
+from sea_torchrl.runs import (
+    LOGGERS,
+    STATE_FILE,
+    StopAfter,
+    Timings,
+    fingerprint,
+    load_checkpoint,
+    log_scalars,
+    make_logger,
+    save_checkpoint,
+    write_json,
+    write_text,
+)
 
 #: The two training phases, in order.
 PHASES: tuple[str, str] = ("completion", "confidence")
 #: Learning-rate schedules within each phase (:func:`learning_rate`).
 SCHEDULES: tuple[str, ...] = ("cosine", "constant")
-#: Logger backends of :func:`torchrl.record.loggers.get_logger` ("" = no logger).
-LOGGERS: tuple[str, ...] = ("csv", "tensorboard", "wandb", "mlflow", "")
-#: The resumable training state inside a run folder.
-STATE_FILE = "state.pt"
 #: The final network pair inside a run folder (with its JSON sidecar).
 CHECKPOINT_FILE = "completion.pt"
-
-
-class TrainingInterrupted(RuntimeError):
-    """Raised by ``stop_after``: the run stops as if killed, keeping only what its last checkpoint saved."""
 
 
 @dataclass
@@ -160,27 +160,6 @@ class CompletionRecipe:
             m % SIZE_MULTIPLE == 0,
             f"mapping.local_size must be a multiple of {SIZE_MULTIPLE} for the completion networks; got {m}",
         )
-
-
-# ------------------------------------------------------------------------------------------------- timing
-class Timings:
-    """Wall-clock seconds per named phase: ``with timings("evaluate"): ...``; :meth:`summary` for JSON."""
-
-    def __init__(self) -> None:
-        self.total: dict[str, float] = defaultdict(float)
-        self.count: dict[str, int] = defaultdict(int)
-
-    @contextmanager
-    def __call__(self, name: str):
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.total[name] += time.perf_counter() - start
-            self.count[name] += 1
-
-    def summary(self) -> dict[str, dict[str, float]]:
-        return {k: {"seconds": round(v, 3), "calls": self.count[k]} for k, v in self.total.items()}
 
 
 # ------------------------------------------------------------------------------------------ functional core
@@ -284,16 +263,15 @@ def save_state(
     generator: torch.Generator,
     fingerprint: str,
 ) -> None:
-    """Write the resumable state atomically (``torch.save``, readable with ``weights_only=True``)."""
+    """Write the resumable state atomically (:func:`~sea_torchrl.runs.save_checkpoint`)."""
     payload = {
-        "fingerprint": fingerprint,
         "state": {k: v for k, v in asdict(state).items() if k != "perm"},
         "perm": state.perm,
         "generator": generator.get_state(),
         "nets": {k: n.state_dict() for k, n in nets.items()},
         "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
     }
-    atomic_write(path, lambda f: torch.save(payload, f))
+    save_checkpoint(path, payload, fingerprint)
 
 
 def load_state(
@@ -308,20 +286,7 @@ def load_state(
     Raises:
         ValueError: the file is unreadable, or was written by a run of another config (naming the keys).
     """
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
-        raise ValueError(
-            f"{path} is not a readable training state ({type(err).__name__}: {err}); "
-            "delete it to start the run over"
-        ) from None
-    if payload.get("fingerprint") != fingerprint:
-        saved, now = json.loads(payload.get("fingerprint") or "{}"), json.loads(fingerprint)
-        diff = sorted(k for k in set(saved) | set(now) if saved.get(k) != now.get(k))
-        raise ValueError(
-            f"{path} belongs to a run of another config (differs at {diff[:5]}): use another "
-            "out_dir, or delete the state to start over"
-        )
+    payload = load_checkpoint(path, fingerprint)
     for k, n in nets.items():
         n.load_state_dict(payload["nets"][k])
     for k, o in optimizers.items():
@@ -330,17 +295,9 @@ def load_state(
     return TrainState(**payload["state"], perm=payload["perm"])
 
 
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        out.update(_flatten(v, key + ".") if isinstance(v, dict) else {key: v})
-    return out
-
-
-#: Config keys that change how a run is watched or stored, not what it computes (ignored when resuming).
+#: Config keys of this recipe that change how a run is watched or stored, not what it computes (ignored
+#: when resuming; :data:`~sea_torchrl.runs.RUN_LOCATION_KEYS` are ignored too).
 NON_RESULT_KEYS = (
-    "out_dir",
     "recipe.stop_after",
     "recipe.logger",
     "recipe.log_every",
@@ -349,48 +306,9 @@ NON_RESULT_KEYS = (
     "recipe.eval_batch_size",
     "recipe.data.cache_dir",
     "recipe.export",
-    "env.scene_cache",
     "completion.enabled",  # the pipeline's use of a checkpoint: collection turns it off, training ignores it
     "completion.checkpoint",
 )
-
-
-def fingerprint(config: dict[str, Any]) -> str:
-    """JSON of the flattened config without :data:`NON_RESULT_KEYS`: equal fingerprints, equal results."""
-    flat = _flatten(config)
-    return json.dumps(
-        {k: v for k, v in flat.items() if k not in NON_RESULT_KEYS}, sort_keys=True, default=str
-    )
-
-
-# ------------------------------------------------------------------------------------------------ logging
-def make_logger(backend: str, out: Path, name: str, resume_step: int | None):
-    """A torchrl logger under ``out/logs`` (None for ``""``); resuming drops CSV rows after the step."""
-    if not backend:
-        return None
-    from torchrl.record.loggers import get_logger
-
-    logs = out / "logs"
-    if backend == "csv" and resume_step is not None:
-        truncate_csv_logs(logs / name / "scalars", resume_step)
-    return get_logger(backend, logger_name=str(logs), experiment_name=name)
-
-
-def truncate_csv_logs(folder: Path, step: int) -> None:
-    """Drop the rows of every ``step,value`` CSV under ``folder`` logged after ``step``, and all ``final/``
-    rows: a resumed run logs them again."""
-    for path in folder.rglob("*.csv") if folder.is_dir() else ():
-        final = path.relative_to(folder).parts[0] == "final"
-        rows = [r for r in path.read_text().splitlines() if r and not final and int(r.split(",")[0]) <= step]
-        text = "".join(r + "\n" for r in rows).encode()
-        atomic_write(path, lambda f, text=text: f.write(text))
-
-
-def log_scalars(logger, values: dict[str, float], step: int) -> None:
-    if logger is not None:
-        for k, v in values.items():
-            if v is not None and math.isfinite(v):
-                logger.log_scalar(k, float(v), step=step)
 
 
 # ----------------------------------------------------------------------------------------------- training
@@ -408,7 +326,7 @@ class Trainer:
     fingerprint: str
     logger: Any = None
     bar: Any = None
-    steps_this_process: int = 0
+    stop: StopAfter | None = None
 
     def save(self, state: TrainState) -> None:
         save_state(self.state_path, state, self.nets, self.optimizers, self.generator, self.fingerprint)
@@ -418,8 +336,8 @@ def train_epoch(t: Trainer, state: TrainState) -> list[float]:
     """Finish the current epoch of the current phase from ``state.position``; returns the step losses.
 
     Checkpoints every ``checkpoint_every`` steps within the epoch; at its end ``state`` points at the next
-    epoch and the caller saves it (after evaluating). ``stop_after`` raises :class:`TrainingInterrupted`
-    after a step, saving nothing more.
+    epoch and the caller saves it (after evaluating). ``stop_after`` raises
+    :class:`~sea_torchrl.runs.TrainingInterrupted` after a step, saving nothing more.
     """
     r = t.recipe
     phase, b = PHASES[state.phase], r.optim.batch_size
@@ -451,7 +369,6 @@ def train_epoch(t: Trainer, state: TrainState) -> list[float]:
         else:
             loss = confidence_step(completion, confidence, optimizer, m_proj, truth)
         state.position, state.step = i + 1, state.step + 1
-        t.steps_this_process += 1
         losses.append(loss)
         window.append(loss)
         if state.step % r.log_every == 0:
@@ -463,8 +380,8 @@ def train_epoch(t: Trainer, state: TrainState) -> list[float]:
             t.bar.set_postfix_str(f"{phase} loss {loss:.3f}")
         if state.position < steps and state.step % r.checkpoint_every == 0:
             t.save(state)
-        if r.stop_after and t.steps_this_process >= r.stop_after:
-            raise TrainingInterrupted(f"stopped after {t.steps_this_process} steps (stop_after)")
+        if t.stop is not None:
+            t.stop.step()
     state.epoch, state.position, state.perm = state.epoch + 1, 0, None
     return losses
 
@@ -524,14 +441,15 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
     }
     generator = torch.Generator().manual_seed(cfg.seed)
     config = {**asdict(cfg), "recipe": asdict(r), "out_dir": str(out)}
-    state_path, fp = out / STATE_FILE, fingerprint(config)
+    state_path, fp = out / STATE_FILE, fingerprint(config, NON_RESULT_KEYS)
     resumed = state_path.exists()
     state = load_state(state_path, nets, optimizers, generator, fp) if resumed else TrainState()
     logger = make_logger(r.logger, out, r.name, state.step if resumed else None)
     epochs = (r.optim.completion_epochs, r.optim.confidence_epochs)
     total = sum(epochs) * (train.batch_size[0] // r.optim.batch_size)
     bar = tqdm(total=total, initial=state.step, desc="train", unit="step", disable=not r.progress)
-    t = Trainer(nets, optimizers, generator, train, r, cfg.device, state_path, fp, logger, bar)
+    stop = StopAfter(r.stop_after)
+    t = Trainer(nets, optimizers, generator, train, r, cfg.device, state_path, fp, logger, bar, stop)
     try:
         while not state.done:
             if state.epoch >= epochs[state.phase]:
@@ -604,8 +522,7 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
         "history": state.history,
         "timings": timings.summary(),
     }
-    text = json.dumps(result, indent=1).encode()
-    atomic_write(out / "metrics.json", lambda f: f.write(text))
-    md = markdown(report, title=f"recipe={r.name} seed={cfg.seed}: {out}", timings=result["timings"]).encode()
-    atomic_write(out / "report.md", lambda f: f.write(md))
+    write_json(out / "metrics.json", result)
+    write_text(out / "report.md", markdown(report, title=f"recipe={r.name} seed={cfg.seed}: {out}",
+                                           timings=result["timings"]))
     return result
