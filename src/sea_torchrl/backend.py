@@ -1,16 +1,21 @@
 """Which implementation a pipeline stage runs: vectorised torch ops, or a compiled CPU kernel.
 
-The simulator's motion, renderer and label noise (:mod:`sea_torchrl.sim.motion_kernel`,
-:mod:`~sea_torchrl.sim.render_kernel`, :mod:`~sea_torchrl.sim.segmentation_kernel`, and the bleed bytes'
-:mod:`~sea_torchrl.sim.torch_random_kernel`), the mapping (:mod:`sea_torchrl.mapping.projection_kernel`,
-:mod:`~sea_torchrl.mapping.metrics_kernel`) and the planner (:mod:`sea_torchrl.planning.fmm_kernel`,
-:mod:`~sea_torchrl.planning.controller_kernel`) each have a numba kernel that computes, on a CPU, exactly
-what their torch ops compute, several times faster: the torch ops make several passes over full-size
-intermediate tensors, or many small dispatches, the kernels one. The torch ops are the only path on
-other devices.
+Every hot stage of the simulator, the mapping and the planner has two bodies that compute the same numbers
+bit for bit (listed in :data:`sea_torchrl.twins.TWINS`): torch ops (any device; the reference) and a numba
+kernel (CPU only, several times faster). Its public function takes ``backend`` and dispatches with
+:func:`use_kernel`; a kernel calls :func:`kernel_threads` before it runs.
+
+Kernels and ``fork``: numba's OpenMP pool (shared with torch, see :func:`kernel_threads`) does not survive a
+``fork``, and numba kills a forked child that starts a parallel kernel. In a process forked after its parent
+ran the kernels, ``auto`` therefore runs the torch ops (the same numbers, slower; one logged warning) and
+``kernel`` is refused with a one-line error. Start workers with ``spawn`` (TorchRL's ``ParallelEnv(...,
+mp_start_method="spawn")``) to keep the kernels in every worker.
 """
 
 from __future__ import annotations
+
+import logging
+import os
 
 import torch
 
@@ -26,8 +31,24 @@ def check_backend(backend: str) -> str:
     return backend
 
 
+#: Id of the process that started numba's OpenMP pool (None until :func:`kernel_threads` starts it). A
+#: forked child inherits it, so ``os.getpid() != _omp_pool_pid`` tells a child forked after the pool started.
+_omp_pool_pid: int | None = None
+_warned_fork = False
+_FORK_MESSAGE = ("this process was forked after its parent ran numba's OpenMP kernels, which numba kills "
+                 "a forked child for starting")
+
+
+def forked_after_kernels() -> bool:
+    """Whether this process was forked from one that had started numba's OpenMP pool (kernels unsafe here)."""
+    return _omp_pool_pid is not None and _omp_pool_pid != os.getpid()
+
+
 def use_kernel(backend: str, device: torch.device) -> bool:
     """Whether ``backend`` runs the compiled kernel for tensors on ``device``.
+
+    ``auto`` means the kernel on a CPU, except in a process forked after its parent ran the kernels (see the
+    module docstring), where it means the torch ops; ``kernel`` is then refused.
 
     Examples:
         >>> use_kernel("auto", torch.device("cpu")), use_kernel("torch", torch.device("cpu"))
@@ -39,11 +60,26 @@ def use_kernel(backend: str, device: torch.device) -> bool:
     """
     if check_backend(backend) == "torch":
         return False
-    if device.type == "cpu":
-        return True
-    if backend == "kernel":
-        raise ValueError(f"backend 'kernel' runs on a CPU only; got tensors on {device}")
-    return False
+    if device.type != "cpu":
+        if backend == "kernel":
+            raise ValueError(f"backend 'kernel' runs on a CPU only; got tensors on {device}")
+        return False
+    if forked_after_kernels():
+        if backend == "kernel":
+            raise RuntimeError(_FORK_MESSAGE + "; use spawn, or backend 'auto' or 'torch'")
+        _warn_forked()
+        return False
+    return True
+
+
+def _warn_forked() -> None:
+    # A log record, not warnings.warn: TorchRL's ParallelEnv workers ignore every warning.
+    global _warned_fork
+    if not _warned_fork:
+        _warned_fork = True
+        logging.getLogger(__name__).warning(
+            "%s: backend 'auto' runs the torch ops here (same numbers, slower); start workers with spawn to "
+            "keep the kernels", _FORK_MESSAGE)
 
 
 def kernel_threads() -> None:
@@ -54,11 +90,14 @@ def kernel_threads() -> None:
     cores (measured on 2 cores stepping 64 envs: about 4,200 env-steps/s, against 2,400 with numba's
     ``workqueue`` layer or a pool of Python threads, whose threads fight torch's spinning OpenMP workers).
     Starting numba's pool resets that shared pool's size to ``NUMBA_NUM_THREADS``, so torch's count is put
-    back.
+    back. Records that this process started the pool (see :func:`forked_after_kernels`).
     """
     import numba  # noqa: PLC0415 - only the kernels need it, and importing it takes a while
 
+    global _omp_pool_pid
     threads = torch.get_num_threads()
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
+    if _omp_pool_pid is None and numba.threading_layer() == "omp":
+        _omp_pool_pid = os.getpid()
