@@ -32,7 +32,8 @@ class IndoorExplorationEnv(EnvBase):
       ``camera.max_depth``; ``semantic`` (N, h, w) uint8 class of the surface each pixel sees (0 = nothing),
       corrupted by ``noise`` (a stand-in for a learned segmenter); ``pose`` (N, 3) float32 ``x, y`` metres
       and ``theta`` radians in the world frame (exact, as the paper's ground-truth pose sensor);
-      ``collision`` (N, 1) bool, the last forward move was blocked.
+      ``collision`` (N, 1) bool, the last forward move was blocked; ``scene_idx`` (N,) int64, the scene of
+      :attr:`scenes` each env's episode is in (metrics build the ground truth from it).
     - action: ``action`` (N,) int64, ``Categorical(3)``: 0 MoveForward ``forward_step`` metres,
       1 TurnLeft ``turn_angle_deg``, 2 TurnRight.
     - reward: ``reward`` (N, 1) float32, always 0 here: the learning signal comes from the mapping and
@@ -144,6 +145,7 @@ class IndoorExplorationEnv(EnvBase):
             semantic=Bounded(0, NUM_CLASSES - 1, shape=(n, h, w), dtype=torch.uint8, device=self.device),
             pose=Unbounded(shape=(n, 3), dtype=torch.float32, device=self.device),
             collision=Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device),
+            scene_idx=Categorical(self.scenes.num_scenes, shape=(n,), dtype=torch.int64, device=self.device),
             shape=(n,),
             device=self.device,
         )
@@ -260,6 +262,7 @@ class IndoorExplorationEnv(EnvBase):
                 "semantic": self._last_semantic,
                 "pose": self.pose.clone(),
                 "collision": collision[:, None],
+                "scene_idx": self.scene_idx.clone(),
                 "done": truncated.clone(),
                 "terminated": torch.zeros_like(truncated),
                 "truncated": truncated,
