@@ -15,11 +15,17 @@ from sea_torchrl.models.checkpoint import save_completion_checkpoint
 from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet, FCNSpec
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.scenes import load_split
-from sea_torchrl.transforms.confidence_estimation import ConfidenceEstimation
-from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics, find_transform
-from sea_torchrl.transforms.full_mapper import ConfidenceAwareFullMapper
-from sea_torchrl.transforms.map_completion import MapCompletion
-from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+from sea_torchrl.transforms import (
+    CompletedMapMetrics,
+    ConfidenceAwareFullMapper,
+    ConfidenceEstimation,
+    ExplorationMetrics,
+    MapCompletion,
+    SemanticMapping,
+    completed_full_map,
+    find_transform,
+    full_maps,
+)
 
 #: A few channels per stage: the same layers as the default nets, a fraction of their cost on a CPU.
 TINY = FCNSpec(4, (4, 4, 4, 4), (1, 1, 1, 1), (4, 4, 4, 4, 4), (1, 1, 1, 1, 1), False)
@@ -44,10 +50,6 @@ def _cfg(checkpoint, n):
         planner=PlannerConfig(goal_period=5),
         completion=CompletionConfig(enabled=True, checkpoint=str(checkpoint)),
     )
-
-
-def _find(env, cls, **attrs):
-    return find_transform(env, cls, where=lambda t: all(getattr(t, k) == v for k, v in attrs.items()))
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +78,8 @@ def test_local_maps_keep_what_was_observed(stepped):
 
 def test_full_completed_map_equals_the_projected_map_where_known(stepped):
     env, _ = stepped
-    labels = _find(env, SemanticMapping).state.labels
-    completed = _find(env, ConfidenceAwareFullMapper).completed
+    labels = find_transform(env, SemanticMapping).state.labels
+    completed = completed_full_map(full_maps(env))
     known = labels > 0
     assert torch.equal(completed[known], labels[known])
     assert (completed > 0).sum() >= known.sum()  # the guesses add cells (void guesses add none)
@@ -85,10 +87,11 @@ def test_full_completed_map_equals_the_projected_map_where_known(stepped):
 
 def test_completed_metrics_equal_a_recount_and_ascc_stays_below_covc(stepped):
     env, td = stepped
-    mapping = _find(env, SemanticMapping)
-    completed = _find(env, ConfidenceAwareFullMapper).completed
-    truth = _find(env, ExplorationMetrics, source="projected").ground_truth
-    assert _find(env, ExplorationMetrics, source="completed").ground_truth is truth  # built once
+    mapping = find_transform(env, SemanticMapping)
+    completed = completed_full_map(full_maps(env))
+    truth = full_maps(env).ground_truth
+    assert find_transform(env, ExplorationMetrics).state.ground_truth is truth
+    assert not hasattr(find_transform(env, CompletedMapMetrics).state, "ground_truth")  # built once
     covc, ascc = td["covc"][:, 0], td["ascc"][:, 0]
     assert torch.isfinite(covc).all() and torch.isfinite(ascc).all() and (ascc <= covc).all()
     torch.testing.assert_close(covc, coverage_area(completed, mapping.resolution))
@@ -98,14 +101,14 @@ def test_completed_metrics_equal_a_recount_and_ascc_stays_below_covc(stepped):
 def test_transitions_carry_no_m_pred(stepped):
     env, td = stepped
     assert "m_pred" not in td.keys(True, True) and "m_pred" not in env.observation_spec.keys(True, True)
-    assert _find(env, MapCompletion).m_pred.shape == (2, 41, LOCAL, LOCAL)  # kept in state instead
+    assert find_transform(env, MapCompletion).m_pred.shape == (2, 41, LOCAL, LOCAL)  # kept in state instead
 
 
 def test_partial_reset_clears_only_the_reset_env(checkpoint):
     env = make_env(_cfg(checkpoint, 2))
     td = env.reset()
     td = env.step(td.set("goal", torch.tensor([[0.8, 0.0], [0.0, -0.8]])))["next"]
-    mapper, completion = _find(env, ConfidenceAwareFullMapper), _find(env, MapCompletion)
+    mapper, completion = find_transform(env, ConfidenceAwareFullMapper), find_transform(env, MapCompletion)
     guess, conf = mapper.state.guess.clone(), mapper.state.confidence.clone()
     m_pred = completion.m_pred.clone()
     td = env.reset(td.clone().set("_reset", torch.tensor([[False], [True]])))
@@ -128,7 +131,7 @@ def _by_hand(scenes, seed, nets):
             MapCompletion(completion),
             ConfidenceEstimation(confidence),
             ConfidenceAwareFullMapper(),
-            ExplorationMetrics(source="completed"),
+            CompletedMapMetrics(),
         ),
     )
 
@@ -138,9 +141,11 @@ def test_a_clone_in_another_env_shares_no_map_state():
     env = _by_hand(scenes, 0, _tiny_nets())
     other = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=1, seed=1), env.transform.clone())
     env.rollout(2)
-    mine, theirs = _find(env, ConfidenceAwareFullMapper), _find(other, ConfidenceAwareFullMapper)
+    mine = find_transform(env, ConfidenceAwareFullMapper)
+    theirs = find_transform(other, ConfidenceAwareFullMapper)
     assert mine.state is not None and theirs.state is None
-    assert _find(other, MapCompletion).state is None and _find(other, ConfidenceEstimation).state is None
+    assert find_transform(other, MapCompletion).state is None
+    assert find_transform(other, ConfidenceEstimation).state is None
     snapshot = mine.state.guess.clone()
     other.rollout(2)
     assert theirs.state is not mine.state and torch.equal(mine.state.guess, snapshot)
@@ -154,8 +159,8 @@ def test_misplaced_transforms_and_bad_options_are_refused():
     )
     with pytest.raises(RuntimeError, match="MapCompletion before it"):
         env.reset()
-    with pytest.raises(ValueError, match="source must be one of"):
-        ExplorationMetrics(source="predicted")
+    with pytest.raises(TypeError, match="scenes must be a SceneTensors or a sequence of Scene; got str"):
+        ExplorationMetrics(scenes="train")
     with pytest.raises(TypeError, match="nn.Module"):
         MapCompletion(lambda m: m)
 

@@ -12,8 +12,7 @@ from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
 from sea_torchrl.envs import make_env, make_low_level_env
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.segmentation import SegmentationNoise
-from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics
-from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+from sea_torchrl.transforms import ExplorationMetrics, SemanticMapping, full_maps
 from tests.conftest import ascii_scene
 
 SMALL_MAP = 256
@@ -78,7 +77,7 @@ def test_table_seen_from_the_side_is_labelled_table(corridor):
 def test_exact_observations_label_what_the_ground_truth_says(corridor):
     env, mapping = _mapped([corridor], 2)
     td = env.rollout(20)
-    labels, gt = mapping.state.labels, env.transform[1].ground_truth
+    labels, gt = mapping.state.labels, full_maps(env).ground_truth
     known = labels > 0
     wrong = known & (labels != gt)
     # The ray caster places a surface within one sample step (one cell) along the ray, so a label may land
@@ -167,9 +166,8 @@ def test_running_metrics_equal_an_exact_recount(two_rooms, map_size):
     actions = torch.randint(3, (25, 3), generator=torch.Generator().manual_seed(0))
     for a in actions:
         td = env.step(td.set("action", a))["next"]
-    running = metrics.areas.clone()
-    metrics.recount(torch.arange(3))
-    assert torch.allclose(running, metrics.areas, atol=1e-9)
+    running = metrics.state.areas.clone()
+    assert torch.allclose(running, metrics.exact_areas(torch.arange(3)), atol=1e-9)
     assert torch.equal(td["covp"][:, 0], running[:, 0].float()) and (running[:, 0] > 0).all()
 
 

@@ -43,6 +43,7 @@ def measure(cfg: CalibrateConfig, noise: SegmentationNoise) -> dict:
 
     from sea_torchrl.envs import make_low_level_env
     from sea_torchrl.planning.bounce import BouncePolicy
+    from sea_torchrl.transforms import full_maps
 
     run_cfg = replace(cfg, env=replace(cfg.env, noise=noise, num_scenes=cfg.episodes, scene_order="cycle"))
     env = make_low_level_env(run_cfg, num_envs=cfg.episodes)
@@ -50,7 +51,8 @@ def measure(cfg: CalibrateConfig, noise: SegmentationNoise) -> dict:
     policy = BouncePolicy(cfg.episodes, torch.Generator().manual_seed(cfg.seed))
     for _ in range(cfg.steps):
         td = env.step(td.set("action", policy(td["collision"])))["next"]
-    labels, truth = env.transform[0].state.labels, env.transform[1].ground_truth
+    maps = full_maps(env)
+    labels, truth = maps.labels, maps.ground_truth
     wrong = (labels > 0) & (labels != truth)
     pairs = collections.Counter(zip(labels[wrong].tolist(), truth[wrong].tolist(), strict=True))
     area = env.transform[0].resolution ** 2

@@ -30,11 +30,14 @@ from sea_torchrl.planning.controller import FMMController
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.scene import Scene
 from sea_torchrl.sim.scenes import load_split
-from sea_torchrl.transforms.confidence_estimation import ConfidenceEstimation
-from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics
-from sea_torchrl.transforms.full_mapper import ConfidenceAwareFullMapper
-from sea_torchrl.transforms.map_completion import MapCompletion
-from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+from sea_torchrl.transforms import (
+    CompletedMapMetrics,
+    ConfidenceAwareFullMapper,
+    ConfidenceEstimation,
+    ExplorationMetrics,
+    MapCompletion,
+    SemanticMapping,
+)
 
 
 def make_sim_env(
@@ -94,7 +97,7 @@ def make_low_level_env(
     """
     sim = make_sim_env(cfg, num_envs, scenes)
     mapping = make_mapping(cfg, sim.scenes.resolution, near_floor)
-    return TransformedEnv(sim, Compose(mapping, ExplorationMetrics()))
+    return TransformedEnv(sim, Compose(mapping, ExplorationMetrics(scenes=sim.scenes)))
 
 
 def make_controller(cfg: RunConfig, resolution: float) -> FMMController:
@@ -157,7 +160,7 @@ def add_completion(env: TransformedEnv, completion: nn.Module, confidence: nn.Mo
 
     :class:`MapCompletion` (``m_cmplt``), :class:`ConfidenceEstimation` (``m_conf``; it reads ``m_pred``
     from the completion transform's state), :class:`ConfidenceAwareFullMapper` (M_conf, M_cmplt) and
-    ``ExplorationMetrics(source="completed")`` (``covc``, ``ascc``). Appended after ``ClosedLoopMultiAction``
+    :class:`CompletedMapMetrics` (``covc``, ``ascc``). Appended after ``ClosedLoopMultiAction``
     they run once per goal period.
 
     Args:
@@ -169,5 +172,5 @@ def add_completion(env: TransformedEnv, completion: nn.Module, confidence: nn.Mo
     env.append_transform(MapCompletion(completion))
     env.append_transform(ConfidenceEstimation(confidence))
     env.append_transform(ConfidenceAwareFullMapper())
-    env.append_transform(ExplorationMetrics(source="completed"))
+    env.append_transform(CompletedMapMetrics())
     return env

@@ -255,8 +255,10 @@ def write_video(path: str | Path, frames: list[np.ndarray], fps: int) -> Path:
 def period_frame(env, td) -> np.ndarray:
     """A video frame of env 0 of a :func:`~sea_torchrl.envs.make_env` pipeline after a goal period: its
     last view, M_proj beside the ground truth, the agent and the period's goal."""
-    mapping, metrics = env.transform[0], env.transform[1]
-    truth = metrics.ground_truth[0].cpu().numpy()
+    from sea_torchrl.transforms import full_maps
+
+    mapping = env.transform[0]
+    truth = full_maps(env).ground_truth[0].cpu().numpy()
     cell = _map_cell(td, mapping)
     return _episode_frame(td, mapping, truth, scene_box(truth), cell[None], env.base_env.camera.max_depth)
 
@@ -267,12 +269,13 @@ def run_episode(cfg: VizConfig, video_path: Path | None) -> tuple[np.ndarray, di
 
     from sea_torchrl.envs import make_low_level_env
     from sea_torchrl.sim.scenes import generate_house
+    from sea_torchrl.transforms import full_maps
 
     scene = generate_house(cfg.seed, cfg.env.house, name=f"seed/{cfg.seed}")
     env = make_low_level_env(cfg, num_envs=1, scenes=[scene])
-    mapping, metrics = env.transform[0], env.transform[1]
+    mapping = env.transform[0]
     td = env.reset()
-    ground_truth = metrics.ground_truth[0].cpu().numpy()
+    ground_truth = full_maps(env).ground_truth[0].cpu().numpy()
     box = scene_box(ground_truth)
     policy = BouncePolicy(1, torch.Generator().manual_seed(cfg.seed))
 

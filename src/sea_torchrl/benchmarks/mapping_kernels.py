@@ -26,6 +26,7 @@ from sea_torchrl.benchmarks.backends import median_ms, table
 from sea_torchrl.config import RunConfig
 from sea_torchrl.envs import make_low_level_env
 from sea_torchrl.mapping import metrics, projection
+from sea_torchrl.transforms import full_maps
 
 
 def time_stages(
@@ -48,7 +49,7 @@ def time_stages(
     m = mapping.local_size
     corner = (mapping.agent_cells(pose) - m // 2).clamp(0, mapping.map_size - m)  # as _write_outputs
     reach = projection.blind_floor_distance(camera)
-    truth, scratch = metric.ground_truth, torch.empty(n * frame.size**2, dtype=torch.int32)
+    truth, scratch = full_maps(env).ground_truth, torch.empty(n * frame.size**2, dtype=torch.int32)
 
     def step(backend: str) -> None:
         mapping.backend = backend  # the metrics follow the mapping's backend

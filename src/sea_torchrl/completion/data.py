@@ -399,8 +399,7 @@ def collect_pairs(
     """
     from sea_torchrl.envs import make_env
     from sea_torchrl.planning.frontier import NearestFrontier, RandomGoal
-    from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics, find_transform
-    from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+    from sea_torchrl.transforms import full_maps
 
     path = Path(path)
     if path.exists():
@@ -422,7 +421,6 @@ def collect_pairs(
         seed=seed,
     )
     env = make_env(run_cfg)
-    metrics, mapping = find_transform(env, ExplorationMetrics), find_transform(env, SemanticMapping)
     resolution, agent = env.base_env.scenes.resolution, cfg.env.house.agent_radius
     frontier = NearestFrontier(resolution, agent_radius=agent, seed=seed + FALLBACK_SEED, backend=cfg.backend)
     random = RandomGoal(seed=seed + RANDOM_SEED)
@@ -444,14 +442,14 @@ def collect_pairs(
             )
             episodes += num_envs
             # Map origins are whole cells (x, y metres): the house-grid (row, col) of map cell (0, 0).
-            info["origin_cell"] = torch.round(mapping.state.origin / resolution).long().flip(-1)
+            info["origin_cell"] = torch.round(full_maps(env).origin / resolution).long().flip(-1)
             for period in range(0 if include_reset else 1, periods + 1):
                 if period > 0:
                     goal_f = frontier(td)["goal"].clone()
                     goal_r = random(td)["goal"]
                     td.set("goal", torch.where(use_frontier[:, None], goal_f, goal_r))
                     td = env.step(td)["next"]
-                chunk = make_pairs(td, metrics.ground_truth, period=period, **info)
+                chunk = make_pairs(td, full_maps(env).ground_truth, period=period, **info)
                 take = writer.write(chunk)
                 counts += torch.bincount(chunk["explorer"][:take].long(), minlength=len(EXPLORERS))
                 unseen_cells += int(chunk["unseen"][:take].sum())

@@ -167,15 +167,10 @@ class EnvTransform(Transform):
             env = None
         if env is None:
             raise self._refusal()
-        roots = []
-        while isinstance(env, TransformedEnv):
-            roots.append(env.transform)
-            env = env.base_env
-        for root in reversed(roots):  # the innermost env's transforms run first
-            for transform in _flatten(root):
-                if transform is self:
-                    return
-                yield transform
+        for transform in _transforms_of(env):
+            if transform is self:
+                return
+            yield transform
 
     def _require_env(self) -> EnvBase:
         env = self._base_env()
@@ -238,6 +233,29 @@ class EnvTransform(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         raise self._refusal()
+
+
+def find_transform(env: EnvBase, cls: type[T]) -> T | None:
+    """The first ``cls`` transform of ``env`` (a TransformedEnv; nested Composes and envs searched), or None.
+
+    Examples:
+        >>> from torchrl.envs import Compose, InitTracker, StepCounter, TransformedEnv
+        >>> from torchrl.envs.custom import PendulumEnv
+        >>> env = TransformedEnv(PendulumEnv(), Compose(InitTracker(), StepCounter()))
+        >>> find_transform(env, StepCounter) is env.transform[1], find_transform(env, EnvTransform)
+        (True, None)
+    """
+    return next((t for t in _transforms_of(env) if isinstance(t, cls)), None)
+
+
+def _transforms_of(env: EnvBase) -> Iterator[Transform]:
+    """Every transform of ``env`` in the order they run: the innermost TransformedEnv's first."""
+    roots = []
+    while isinstance(env, TransformedEnv):
+        roots.append(env.transform)
+        env = env.base_env
+    for root in reversed(roots):
+        yield from _flatten(root)
 
 
 def _flatten(transform: Transform) -> Iterator[Transform]:

@@ -8,7 +8,6 @@ import torch
 from torch import nn
 from torchrl.data import Bounded, Composite
 
-from sea_torchrl.transforms.exploration_metrics import find_transform
 from sea_torchrl.transforms.local_network import LocalMapNetwork
 from sea_torchrl.transforms.map_completion import MapCompletion
 
@@ -21,7 +20,7 @@ class ConfidenceState:
         m_conf: (N, M, M) float32 in [0, 1], the last local confidence maps.
     """
 
-    m_conf: torch.Tensor
+    m_conf: torch.Tensor | None = None
 
 
 class ConfidenceEstimation(LocalMapNetwork):
@@ -66,33 +65,15 @@ class ConfidenceEstimation(LocalMapNetwork):
     def __init__(self, net: nn.Module) -> None:
         super().__init__(net, "m_conf", "(m_pred, m_proj) to logits")
 
-    def _completion(self) -> MapCompletion:
-        completion = find_transform(self.container, MapCompletion)
-        if completion is None or completion.state is None:
-            raise RuntimeError(
-                "ConfidenceEstimation reads m_pred from a MapCompletion before it in the same TransformedEnv"
-            )
-        return completion
+    def _new_state(self) -> ConfidenceState:
+        return ConfidenceState()
 
-    def _run(self, m_proj: torch.Tensor, envs: torch.Tensor | None, allocate: bool = False) -> None:
-        """Confidence of ``envs`` (all when None) into the state; ``allocate`` makes the buffer first."""
-        m_pred = self._completion().m_pred
-        with torch.inference_mode():
-            if envs is not None:
-                m_pred = m_pred[envs]
-            m_conf = torch.sigmoid(self.net(m_pred, m_proj).float())
-            m_conf = torch.where(m_proj > 0, 1.0, m_conf)
-            if allocate:
-                self._env_state.set(
-                    self, ConfidenceState(m_conf=torch.zeros_like(m_conf, dtype=torch.float32))
-                )
-            if envs is None:
-                self.state.m_conf.copy_(m_conf)
-            else:
-                self.state.m_conf.index_copy_(0, envs, m_conf)
-
-    def _output(self) -> torch.Tensor:
-        return self.state.m_conf
+    def _infer(self, m_proj: torch.Tensor, envs: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        m_pred = self.find(MapCompletion).m_pred
+        if envs is not None:
+            m_pred = m_pred[envs]
+        m_conf = torch.sigmoid(self.net(m_pred, m_proj).float())
+        return {"m_conf": torch.where(m_proj > 0, 1.0, m_conf)}
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         proj = observation_spec["m_proj"]

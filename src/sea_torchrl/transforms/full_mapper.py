@@ -6,12 +6,9 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import Transform
 
-from sea_torchrl.mapping.confidence_fusion import completed_map, dequantize_confidence, fuse_confidence
-from sea_torchrl.masks import reset_envs
-from sea_torchrl.transforms.env_state import EnvState
-from sea_torchrl.transforms.exploration_metrics import find_transform
+from sea_torchrl.mapping.confidence_fusion import fuse_confidence
+from sea_torchrl.transforms.base import EnvTransform
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
 
@@ -30,12 +27,16 @@ class FullMapperState:
     confidence: torch.Tensor
     mask_conf: torch.Tensor
 
-    def clear(self, envs: torch.Tensor) -> None:
+    def clear(self, envs: torch.Tensor | None) -> None:
+        """Empty the maps of ``envs`` (all when None)."""
         for grid in (self.guess, self.confidence, self.mask_conf):
-            grid.index_fill_(0, envs, 0)
+            if envs is None:
+                grid.zero_()
+            else:
+                grid.index_fill_(0, envs, 0)
 
 
-class ConfidenceAwareFullMapper(Transform):
+class ConfidenceAwareFullMapper(EnvTransform):
     """Accumulates each period's local completed map into full maps, keeping the higher confidence per cell.
 
     Card:
@@ -43,10 +44,13 @@ class ConfidenceAwareFullMapper(Transform):
     - in keys: ``m_cmplt`` (N, M, M) uint8 and ``m_conf`` (N, M, M) float32 in [0, 1] (from
       :class:`~sea_torchrl.transforms.map_completion.MapCompletion` and
       :class:`~sea_torchrl.transforms.confidence_estimation.ConfidenceEstimation`), ``agent_cell`` and
-      ``agent_local_cell`` (N, 2) int64 (their difference is the crop's corner on the full map); and the
-      full labels M_proj of the :class:`SemanticMapping` of the same env.
-    - out keys: none (full-size maps stay in buffers); :attr:`completed` is M_cmplt, :attr:`confidence` is
-      M_conf, for metrics, rewards and pictures.
+      ``agent_local_cell`` (N, 2) int64 (their difference is the crop's corner on the full map); the full
+      maps' size from the :class:`SemanticMapping` before it in the same env.
+    - out keys: none. Its full-size maps stay in buffers (transitions carry kilobytes) and are published on
+      the env's :class:`~sea_torchrl.transforms.full_maps.FullMaps` (``guess``, ``confidence_levels``),
+      the one way metrics, rewards and pictures read them; ``completed_full_map`` and
+      ``confidence_full_map`` (:mod:`~sea_torchrl.transforms.full_maps`) build M_cmplt and M_conf as
+      floats on demand.
     - runs: once per outer step and at reset, after :class:`ConfidenceEstimation`.
     - state: :class:`FullMapperState`, the guess map and M_conf (N, F, F) uint8 and the last ``mask_conf``,
       one per base env, allocated at the first reset; a reset clears and re-fuses only the envs of
@@ -66,48 +70,23 @@ class ConfidenceAwareFullMapper(Transform):
         >>> from sea_torchrl.sim.env import IndoorExplorationEnv
         >>> from sea_torchrl.sim.scenes import load_split
         >>> from sea_torchrl.transforms.confidence_estimation import ConfidenceEstimation
+        >>> from sea_torchrl.transforms.full_maps import completed_full_map, full_maps
         >>> from sea_torchrl.transforms.map_completion import MapCompletion
         >>> scenes = load_split("train", 1)
         >>> _ = torch.manual_seed(0)
-        >>> mapper = ConfidenceAwareFullMapper()
         >>> env = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=2), Compose(
         ...     SemanticMapping(Camera(), scenes[0].resolution, map_size=256, local_size=64),
-        ...     MapCompletion(CompletionNet()), ConfidenceEstimation(ConfidenceNet()), mapper))
+        ...     MapCompletion(CompletionNet()), ConfidenceEstimation(ConfidenceNet()),
+        ...     ConfidenceAwareFullMapper()))
         >>> td = env.reset()
-        >>> labels = env.transform[0].state.labels
-        >>> mapper.completed.shape, bool((mapper.completed[labels > 0] == labels[labels > 0]).all())
+        >>> maps = full_maps(env)
+        >>> m_cmplt, known = completed_full_map(maps), maps.labels > 0
+        >>> m_cmplt.shape, bool((m_cmplt[known] == maps.labels[known]).all())
         (torch.Size([2, 256, 256]), True)
     """
 
     def __init__(self) -> None:
-        super().__init__(in_keys=["m_cmplt", "m_conf", "agent_cell", "agent_local_cell"], out_keys=[])
-        self._env_state = EnvState()
-
-    @property
-    def state(self) -> FullMapperState | None:
-        """The buffers of the env this transform sits in (None before the first reset)."""
-        return self._env_state.get(self)
-
-    @property
-    def completed(self) -> torch.Tensor | None:
-        """(N, F, F) uint8 M_cmplt, a new tensor (one full map per env; chunk with
-        :func:`~sea_torchrl.mapping.confidence_fusion.completed_map` for large batches)."""
-        if self.state is None:
-            return None
-        return completed_map(self._mapping().state.labels, self.state.guess)
-
-    @property
-    def confidence(self) -> torch.Tensor | None:
-        """(N, F, F) float32 M_conf in [0, 1] (0 where never covered), a new tensor."""
-        return None if self.state is None else dequantize_confidence(self.state.confidence)
-
-    def _mapping(self) -> SemanticMapping:
-        mapping = find_transform(self.container, SemanticMapping)
-        if mapping is None or mapping.state is None:
-            raise RuntimeError(
-                "ConfidenceAwareFullMapper needs a SemanticMapping before it in the same TransformedEnv"
-            )
-        return mapping
+        super().__init__(in_keys=["m_cmplt", "m_conf", "agent_cell", "agent_local_cell"])
 
     def _fuse(self, td: TensorDictBase, envs: torch.Tensor | None) -> None:
         """Fuse the local maps of ``envs`` (all when None) of ``td`` into their full maps."""
@@ -122,34 +101,33 @@ class ConfidenceAwareFullMapper(Transform):
         else:
             s.mask_conf.index_copy_(0, envs, mask)
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        mapping = self._mapping()
-        m_cmplt = tensordict_reset.get("m_cmplt")
-        n, m, f = m_cmplt.shape[0], m_cmplt.shape[-1], mapping.map_size
-        device = mapping.state.labels.device
-        if self.state is None or self.state.guess.shape != (n, f, f) or self.state.mask_conf.shape[-1] != m:
-            grid = (n, f, f)
-            self._env_state.set(
-                self,
-                FullMapperState(
-                    guess=torch.zeros(grid, dtype=torch.uint8, device=device),
-                    confidence=torch.zeros(grid, dtype=torch.uint8, device=device),
-                    mask_conf=torch.zeros(n, m, m, dtype=torch.bool, device=device),
-                ),
-            )
-            self._fuse(tensordict_reset, None)
-            return tensordict_reset
-        envs = reset_envs(tensordict, n, device)
-        if len(envs):
-            self.state.clear(envs)
-            self._fuse(tensordict_reset, None if len(envs) == n else envs)
-        return tensordict_reset
-
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        self._fuse(next_tensordict, None)
-        return next_tensordict
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        raise RuntimeError(
-            "ConfidenceAwareFullMapper keeps per-env state: use it inside a TransformedEnv, not on data"
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _allocate(self, tensordict_reset: TensorDictBase) -> FullMapperState:
+        labels = self.find(SemanticMapping).maps.labels
+        n, m = tensordict_reset.batch_size[0], tensordict_reset.get("m_cmplt").shape[-1]
+        grid = (n, *labels.shape[1:])
+        state = FullMapperState(
+            guess=torch.zeros(grid, dtype=torch.uint8, device=labels.device),
+            confidence=torch.zeros(grid, dtype=torch.uint8, device=labels.device),
+            mask_conf=torch.zeros(n, m, m, dtype=torch.bool, device=labels.device),
         )
+        self._publish(guess=state.guess, confidence_levels=state.confidence)
+        return state
+
+    def _needs_new_state(self, state: FullMapperState, tensordict_reset: TensorDictBase) -> bool:
+        full, local = self.maps.labels.shape[-1], tensordict_reset.get("m_cmplt").shape[-1]
+        return state.guess.shape[-1] != full or state.mask_conf.shape[-1] != local
+
+    def _clear(self, state: FullMapperState, envs: torch.Tensor | None) -> None:
+        state.clear(envs)
+
+    def _write_reset(
+        self, state: FullMapperState, tensordict_reset: TensorDictBase, envs: torch.Tensor | None
+    ) -> None:
+        if envs is None or len(envs):
+            self._fuse(tensordict_reset, envs)
+
+    def _write_step(
+        self, state: FullMapperState, tensordict: TensorDictBase, next_tensordict: TensorDictBase
+    ) -> None:
+        self._fuse(next_tensordict, None)

@@ -28,8 +28,10 @@ from torchrl.envs import EnvBase, TransformedEnv
 from sea_torchrl.mapping.confidence_fusion import completed_map, dequantize_confidence
 from sea_torchrl.transforms._env_keyed import EnvKeyed
 
-#: Envs handled together when a full map is derived for many envs (bounds the temporaries' memory).
-CHUNK = 4
+#: Envs handled together when full-map temporaries are made (placing ground truths, recounting, deriving
+#: M_cmplt): a few full maps at a time whatever N (the gather indices alone are 8 bytes per cell, which for
+#: 64 envs at once would be gigabytes).
+FULL_MAP_CHUNK = 4
 
 
 @dataclass(frozen=True)
@@ -79,24 +81,32 @@ def full_maps(env: EnvBase) -> FullMaps | None:
     return _PUBLISHED.get(env.base_env if isinstance(env, TransformedEnv) else env)
 
 
-def _envs_or_all(n: int, envs: torch.Tensor | None, device: torch.device) -> torch.Tensor:
-    return torch.arange(n, device=device) if envs is None else envs.to(device)
+def env_chunks(n: int, envs: torch.Tensor | None, device: torch.device) -> tuple[torch.Tensor, ...]:
+    """``envs`` (all ``n`` when None) as index tensors of at most :data:`FULL_MAP_CHUNK` envs."""
+    idx = torch.arange(n, device=device) if envs is None else envs.to(device)
+    return idx.split(FULL_MAP_CHUNK)
+
+
+def _derive(grid: torch.Tensor, envs: torch.Tensor | None, dtype: torch.dtype, make) -> torch.Tensor:
+    """``make(chunk)`` for the ``envs`` of a (N, F, F) ``grid``, chunk by chunk, into one new tensor."""
+    chunks = env_chunks(grid.shape[0], envs, grid.device)
+    out = torch.empty((sum(len(c) for c in chunks), *grid.shape[1:]), dtype=dtype, device=grid.device)
+    start = 0
+    for chunk in chunks:
+        out[start : start + len(chunk)] = make(chunk)
+        start += len(chunk)
+    return out
 
 
 def completed_full_map(maps: FullMaps, envs: torch.Tensor | None = None) -> torch.Tensor:
     """M_cmplt of ``envs`` (all when None): M_proj where a label is known, the guess elsewhere.
 
-    Built on demand, :data:`CHUNK` envs at a time, into one new (len(envs), F, F) uint8 tensor: call it
-    where a full completed map is really needed (pictures, tests), not per step.
+    Built on demand, :data:`FULL_MAP_CHUNK` envs at a time, into one new (len(envs), F, F) uint8 tensor:
+    call it where a full completed map is really needed (pictures, tests), not per step.
     """
     if maps.guess is None:
         raise ValueError("no completed map: the env has no ConfidenceAwareFullMapper")
-    idx = _envs_or_all(maps.labels.shape[0], envs, maps.labels.device)
-    out = torch.empty((len(idx), *maps.labels.shape[1:]), dtype=torch.uint8, device=maps.labels.device)
-    for start in range(0, len(idx), CHUNK):
-        chunk = idx[start : start + CHUNK]
-        out[start : start + len(chunk)] = completed_map(maps.labels[chunk], maps.guess[chunk])
-    return out
+    return _derive(maps.labels, envs, torch.uint8, lambda c: completed_map(maps.labels[c], maps.guess[c]))
 
 
 def confidence_full_map(maps: FullMaps, envs: torch.Tensor | None = None) -> torch.Tensor:
@@ -107,9 +117,4 @@ def confidence_full_map(maps: FullMaps, envs: torch.Tensor | None = None) -> tor
     if maps.confidence_levels is None:
         raise ValueError("no confidence map: the env has no ConfidenceAwareFullMapper")
     levels = maps.confidence_levels
-    idx = _envs_or_all(levels.shape[0], envs, levels.device)
-    out = torch.empty((len(idx), *levels.shape[1:]), dtype=torch.float32, device=levels.device)
-    for start in range(0, len(idx), CHUNK):
-        chunk = idx[start : start + CHUNK]
-        out[start : start + len(chunk)] = dequantize_confidence(levels[chunk])
-    return out
+    return _derive(levels, envs, torch.float32, lambda c: dequantize_confidence(levels[c]))

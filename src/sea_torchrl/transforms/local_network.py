@@ -5,14 +5,13 @@ goal period (:class:`~sea_torchrl.transforms.map_completion.MapCompletion`,
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
 from torch import nn
-from torchrl.envs import Transform
 
-from sea_torchrl.masks import reset_envs
-from sea_torchrl.transforms.env_state import EnvState
+from sea_torchrl.transforms.base import EnvTransform
 
 
 def prepare_net(net: nn.Module, device: torch.device) -> None:
@@ -23,14 +22,14 @@ def prepare_net(net: nn.Module, device: torch.device) -> None:
         net.to(device)
 
 
-class LocalMapNetwork(Transform, ABC):
+class LocalMapNetwork(EnvTransform, ABC):
     """Reads ``m_proj``, runs ``net`` on the envs that need it, writes one (N, M, M) output key.
 
-    Subclasses define ``_run(m_proj, envs, allocate)`` (compute for ``envs``, all when None, into the
-    per-env state; ``allocate`` makes the buffers first) and ``_output()`` (the state tensor written under
-    ``out_key``). This shell keeps the state per base env (:class:`EnvState`), moves the network to the
-    env's device at reset, keeps it in eval mode whatever ``train()`` says, recomputes only the envs of
-    ``"_reset"`` on a partial reset, and hands out clones.
+    Subclasses define ``_new_state()`` (a state dataclass whose buffers are None until the first run) and
+    ``_infer(m_proj, envs)`` (the new values of those buffers for ``envs``, all when None). This shell
+    stores them (the first run makes the buffers), moves the network to the env's device at reset, keeps it
+    in eval mode whatever ``train()`` says, runs it under ``torch.inference_mode``, recomputes only the envs
+    of ``"_reset"`` on a partial reset, and writes a clone of the buffer named like the out key.
     """
 
     def __init__(self, net: nn.Module, out_key: str, expects: str) -> None:
@@ -38,12 +37,6 @@ class LocalMapNetwork(Transform, ABC):
             raise TypeError(f"net must be an nn.Module mapping {expects}; got {type(net).__name__}")
         super().__init__(in_keys=["m_proj"], out_keys=[out_key])
         self.net = net
-        self._env_state = EnvState()
-
-    @property
-    def state(self):
-        """The buffers of the env this transform sits in (None before the first reset)."""
-        return self._env_state.get(self)
 
     def train(self, mode: bool = True) -> LocalMapNetwork:
         super().train(mode)
@@ -51,34 +44,42 @@ class LocalMapNetwork(Transform, ABC):
         return self
 
     @abstractmethod
-    def _run(self, m_proj: torch.Tensor, envs: torch.Tensor | None, allocate: bool = False) -> None:
-        """Compute the output of ``envs`` (all when None) from their ``m_proj`` into the state."""
+    def _new_state(self) -> Any:
+        """A state whose buffers are all None (made at the first run)."""
 
     @abstractmethod
-    def _output(self) -> torch.Tensor:
-        """The (N, M, M) state tensor written under the out key."""
+    def _infer(self, m_proj: torch.Tensor, envs: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        """Buffer name -> new (len(m_proj), ...) values, from the ``m_proj`` of ``envs`` (all when None)."""
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _output(self, state: Any) -> torch.Tensor:
+        return getattr(state, self.out_keys[0])
+
+    def _update(self, state: Any, m_proj: torch.Tensor, envs: torch.Tensor | None) -> None:
+        with torch.inference_mode():
+            values = self._infer(m_proj if envs is None else m_proj[envs], envs)
+            for name, value in values.items():
+                buffer = getattr(state, name)
+                if buffer is None:  # the first run, of every env
+                    setattr(state, name, value.clone())
+                elif envs is None:
+                    buffer.copy_(value)
+                else:
+                    buffer.index_copy_(0, envs, value.to(buffer.dtype))
+
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _allocate(self, tensordict_reset: TensorDictBase) -> Any:
+        return self._new_state()
+
+    def _needs_new_state(self, state: Any, tensordict_reset: TensorDictBase) -> bool:
+        return self._output(state).shape != tensordict_reset.get("m_proj").shape
+
+    def _write_reset(self, state: Any, tensordict_reset: TensorDictBase, envs: torch.Tensor | None) -> None:
         m_proj = tensordict_reset.get("m_proj")
-        n, device = m_proj.shape[0], m_proj.device
-        prepare_net(self.net, device)
-        if self.state is None or self._output().shape != m_proj.shape:
-            self._run(m_proj, None, allocate=True)
-        else:
-            envs = reset_envs(tensordict, n, device)
-            if len(envs) == n:
-                self._run(m_proj, None)
-            elif len(envs):
-                self._run(m_proj[envs], envs)
-        tensordict_reset.set(self.out_keys[0], self._output().clone())
-        return tensordict_reset
+        prepare_net(self.net, m_proj.device)
+        if envs is None or len(envs):
+            self._update(state, m_proj, envs)
+        tensordict_reset.set(self.out_keys[0], self._output(state).clone())
 
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        self._run(next_tensordict.get("m_proj"), None)
-        next_tensordict.set(self.out_keys[0], self._output().clone())
-        return next_tensordict
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        raise RuntimeError(
-            f"{type(self).__name__} keeps per-env state: use it inside a TransformedEnv, not on data"
-        )
+    def _write_step(self, state: Any, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
+        self._update(state, next_tensordict.get("m_proj"), None)
+        next_tensordict.set(self.out_keys[0], self._output(state).clone())

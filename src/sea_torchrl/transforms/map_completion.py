@@ -5,12 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 from torch import nn
 from torchrl.data import Bounded, Composite
 
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.models.completion_ops import complete
-from sea_torchrl.transforms.local_network import LocalMapNetwork
+from sea_torchrl.transforms.local_network import LocalMapNetwork, prepare_net
 
 
 @dataclass
@@ -22,8 +23,8 @@ class CompletionState:
         m_cmplt: (N, M, M) uint8, the last completed local maps.
     """
 
-    m_pred: torch.Tensor
-    m_cmplt: torch.Tensor
+    m_pred: torch.Tensor | None = None
+    m_cmplt: torch.Tensor | None = None
 
 
 class MapCompletion(LocalMapNetwork):
@@ -37,8 +38,10 @@ class MapCompletion(LocalMapNetwork):
     - runs: once per outer step and at reset. Place it after ``ClosedLoopMultiAction``, so that it runs once
       per goal period on the period's last observation, not at every low-level step.
     - state: :class:`CompletionState`, the last ``m_pred`` (N, 41, M, M) float32 logits and ``m_cmplt``,
-      one per base env (:class:`~sea_torchrl.transforms.env_state.EnvState`), allocated at the first
+      one per base env (:class:`~sea_torchrl.transforms.base.EnvTransform`), allocated at the first
       reset; a partial reset recomputes only the envs of ``"_reset"``.
+    - without an env (``forward`` on a tensordict, e.g. in a replay buffer): ``m_cmplt`` of its ``m_proj``
+      (any batch shape), no state kept.
 
     ``m_pred`` is not an output key: at 41 x 128 x 128 float32 it is 2.7 MB per env, and transitions carry
     kilobytes (DESIGN). :class:`~sea_torchrl.transforms.confidence_estimation.ConfidenceEstimation` reads it
@@ -78,30 +81,21 @@ class MapCompletion(LocalMapNetwork):
         """(N, C, M, M) float32, the last period's logits (None before the first reset); do not modify."""
         return None if self.state is None else self.state.m_pred
 
-    def _run(self, m_proj: torch.Tensor, envs: torch.Tensor | None, allocate: bool = False) -> None:
-        """Run the network on ``m_proj`` of ``envs`` (all when None) and store m_pred and m_cmplt; with
-        ``allocate``, first make the buffers (N = ``len(m_proj)``) from the network's output shape."""
-        with torch.inference_mode():
-            m_pred = self.net(m_proj)
-            m_cmplt = complete(m_proj, m_pred)
-            if allocate:
-                self._env_state.set(
-                    self,
-                    CompletionState(
-                        m_pred=torch.zeros(m_pred.shape, dtype=torch.float32, device=m_proj.device),
-                        m_cmplt=torch.zeros(m_cmplt.shape, dtype=torch.uint8, device=m_proj.device),
-                    ),
-                )
-            s = self.state
-            if envs is None:
-                s.m_pred.copy_(m_pred)
-                s.m_cmplt.copy_(m_cmplt)
-            else:
-                s.m_pred.index_copy_(0, envs, m_pred.to(s.m_pred.dtype))
-                s.m_cmplt.index_copy_(0, envs, m_cmplt)
+    def _new_state(self) -> CompletionState:
+        return CompletionState()
 
-    def _output(self) -> torch.Tensor:
-        return self.state.m_cmplt
+    def _infer(self, m_proj: torch.Tensor, envs: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        m_pred = self.net(m_proj)
+        return {"m_pred": m_pred.float(), "m_cmplt": complete(m_proj, m_pred)}
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """``m_cmplt`` of the tensordict's ``m_proj`` (..., M, M) uint8, without state (no env needed)."""
+        m_proj = tensordict.get("m_proj")
+        flat = m_proj.reshape(-1, *m_proj.shape[-2:])
+        prepare_net(self.net, flat.device)
+        with torch.inference_mode():
+            m_cmplt = complete(flat, self.net(flat))
+        return tensordict.set("m_cmplt", m_cmplt.clone().reshape(m_proj.shape))
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         proj = observation_spec["m_proj"]

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Binary, Bounded, Composite
-from torchrl.envs import Transform
 
 from sea_torchrl.backend import check_backend
 from sea_torchrl.camera import Camera
@@ -23,8 +22,7 @@ from sea_torchrl.mapping.projection import (
     mark_near_floor,
     project_frame,
 )
-from sea_torchrl.masks import reset_envs
-from sea_torchrl.transforms.env_state import EnvState
+from sea_torchrl.transforms.base import EnvTransform, selected
 
 
 @dataclass
@@ -59,12 +57,16 @@ class MapState:
             origin=torch.zeros(n, 2, device=device),
         )
 
-    def clear(self, envs: torch.Tensor) -> None:
+    def clear(self, envs: torch.Tensor | None) -> None:
+        """Empty the maps of ``envs`` (all when None)."""
         for grid in (self.labels, self.obstacle, self.explored, self.visited):
-            grid.index_fill_(0, envs, 0)
+            if envs is None:
+                grid.zero_()
+            else:
+                grid.index_fill_(0, envs, 0)
 
 
-class SemanticMapping(Transform):
+class SemanticMapping(EnvTransform):
     """Projects every frame into a full semantic map per env and emits agent-centred local crops.
 
     Card:
@@ -78,9 +80,10 @@ class SemanticMapping(Transform):
     - runs: at every low-level step and at reset (written by :meth:`_reset`: TorchRL does not call ``_call``
       at reset). Place it on the low-level env, before any goal-period transform.
     - state: :class:`MapState` buffers of ``N x F x F`` (``F = map_size``), allocated at the first reset and
-      mutated in place, one per base env (:class:`~sea_torchrl.transforms.env_state.EnvState`): TorchRL's
-      clones within an env share it, a clone in another env gets its own; a reset clears only the envs of
-      ``"_reset"``.
+      mutated in place, one per base env (:class:`~sea_torchrl.transforms.base.EnvTransform`); a reset
+      clears only the envs of ``"_reset"``. The full maps and origins are published on the env's
+      :class:`~sea_torchrl.transforms.full_maps.FullMaps` (``labels``, ``obstacle``, ``explored``,
+      ``visited``, ``origin``, ``resolution``).
 
     The full map is centred on each episode's start (SemExp's convention): ``map_size`` cells of
     ``resolution`` metres (paper: 1280 x 0.0375 m = 48 m). The local crop is ``local_size`` cells
@@ -146,12 +149,6 @@ class SemanticMapping(Transform):
         self.bands = bands if bands is not None else HeightBands(obstacle_high=camera.mount_height)
         self.near_floor = bool(near_floor)
         self.backend = check_backend(backend)
-        self._env_state = EnvState()
-
-    @property
-    def state(self) -> MapState | None:
-        """The maps of the env this transform sits in (shared with TorchRL's clones of it in that env)."""
-        return self._env_state.get(self)
 
     # -------------------------------------------------------------------------------------------- helpers
     def agent_cells(self, pose: torch.Tensor, envs: torch.Tensor | slice = slice(None)) -> torch.Tensor:
@@ -196,7 +193,7 @@ class SemanticMapping(Transform):
             blind_floor_distance(self.camera), None if isinstance(envs, slice) else envs, self.backend,
         )
 
-    def _write_outputs(self, out: TensorDictBase) -> TensorDictBase:
+    def _write_outputs(self, out: TensorDictBase) -> None:
         s = self.state
         cell = self.agent_cells(out.get("pose"))
         half = self.local_size // 2
@@ -207,35 +204,37 @@ class SemanticMapping(Transform):
         out.set("m_explored", crop_at(s.explored, corner, size, backend=self.backend))
         out.set("agent_cell", cell)
         out.set("agent_local_cell", cell - corner)
-        return out
 
-    # ------------------------------------------------------------------------------------------ TorchRL
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        n = tensordict_reset.batch_size[0]
+    # ---------------------------------------------------------------------------------------------- hooks
+    def _allocate(self, tensordict_reset: TensorDictBase) -> MapState:
         device = tensordict_reset.device or tensordict_reset.get("pose").device
-        if self.state is None or self.state.labels.shape[0] != n:
-            self._env_state.set(self, MapState.empty(n, self.map_size, device))
-            envs = torch.arange(n, device=device)
-        else:
-            envs = reset_envs(tensordict, n, device)
-        if len(envs):
-            self.state.clear(envs)
-            pose = tensordict_reset.get("pose")[envs]
+        state = MapState.empty(tensordict_reset.batch_size[0], self.map_size, device)
+        self._publish(resolution=self.resolution, origin=state.origin, labels=state.labels,
+                      obstacle=state.obstacle, explored=state.explored, visited=state.visited)
+        return state
+
+    def _clear(self, state: MapState, envs: torch.Tensor | None) -> None:
+        state.clear(envs)
+
+    def _write_reset(
+        self, state: MapState, tensordict_reset: TensorDictBase, envs: torch.Tensor | None
+    ) -> None:
+        if envs is None or len(envs):
+            pose = tensordict_reset.get("pose")[selected(envs)]
             # Centre the map on the start, snapped to whole cells so that map and scene grids align.
             start = torch.floor(pose[:, :2] / self.resolution) - self.map_size // 2
-            self.state.origin[envs] = start * self.resolution
-            if len(envs) == n:  # all envs: fuse in place, no gather of the full maps
+            state.origin[selected(envs)] = start * self.resolution
+            if envs is None:  # all envs: fuse in place, no gather of the full maps
                 self._integrate(tensordict_reset, slice(None))
             else:
                 self._integrate(tensordict_reset[envs], envs)
-        return self._write_outputs(tensordict_reset)
+        self._write_outputs(tensordict_reset)
 
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+    def _write_step(
+        self, state: MapState, tensordict: TensorDictBase, next_tensordict: TensorDictBase
+    ) -> None:
         self._integrate(next_tensordict, slice(None))
-        return self._write_outputs(next_tensordict)
-
-    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        raise RuntimeError("SemanticMapping keeps per-env state: use it inside a TransformedEnv, not on data")
+        self._write_outputs(next_tensordict)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         shape = observation_spec.shape
