@@ -1,4 +1,4 @@
-"""FMMController and its helpers: conventions, geometry, driving hand-made scenes, ClosedLoopMultiAction."""
+"""FMMController and its helpers: windows, waypoints, driving hand-made scenes, ClosedLoopMultiAction."""
 
 import math
 
@@ -11,29 +11,31 @@ from torchrl.envs.transforms import ClosedLoopMultiAction
 from torchrl.envs.utils import check_env_specs
 
 from sea_torchrl.camera import Camera
+from sea_torchrl.geometry import cell_to_goal
 from sea_torchrl.planning.controller import (
     MOVING,
     REACHED,
     UNREACHABLE,
-    ControllerState,
     FMMController,
-    cell_to_goal,
-    collision_cells,
-    gather_window,
-    goal_set,
-    goal_to_cell,
-    heading_action,
-    or_window,
-    short_term_goal,
-    waypoint_offsets,
+    pending_changes,
 )
 from sea_torchrl.planning.dilate import dilate_disk, disk_offsets
 from sea_torchrl.planning.fmm import fmm_distance
+from sea_torchrl.planning.waypoints import (
+    collision_cells,
+    goal_set,
+    heading_action,
+    short_term_goal,
+    waypoint_offsets,
+)
+from sea_torchrl.planning.windows import gather_window, or_window
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.motion import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, is_navigable
 from sea_torchrl.sim.segmentation import SegmentationNoise
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
+from sea_torchrl.twins import TWINS
 from tests.conftest import ascii_scene
+from tests.twin_cases import CASES
 
 FINE = 0.05  # metres per cell of the wall-gap scene
 
@@ -97,17 +99,7 @@ def _navigable(base, poses):
                         base.scenes.resolution)[0]
 
 
-# --------------------------------------------------------------------------------------------- conventions
-def test_goal_axes_and_round_trip():
-    m = 8
-    # goal[..., 0] runs along columns (world x), goal[..., 1] along rows (world y).
-    assert goal_to_cell(torch.tensor([1.0, -1.0]), m).tolist() == [0, m - 1]
-    assert goal_to_cell(torch.tensor([-1.0, 0.999]), m).tolist() == [m - 1, 0]
-    assert goal_to_cell(torch.tensor([5.0, -5.0]), m).tolist() == [0, m - 1]  # clamped
-    cells = torch.cartesian_prod(torch.arange(m), torch.arange(m))
-    assert torch.equal(goal_to_cell(cell_to_goal(cells, m), m), cells)
-
-
+# ------------------------------------------------------------------------------------------------- windows
 def test_gather_window_equals_slicing():
     g = torch.Generator().manual_seed(0)
     src = torch.randint(0, 100, (5, 9, 11), generator=g)
@@ -135,34 +127,25 @@ def test_or_window_adds_the_on_grid_patch(backend):
     assert torch.equal(dst, before | (window & inside)) and (dst & ~before).any()
 
 
-def test_short_term_goal_kernel_equals_torch_ops():
-    g = torch.Generator().manual_seed(1)
-    n, m = 64, 40
-    obstacle = torch.rand(n, m, m, generator=g) < 0.03
-    free = ~dilate_disk(obstacle, 1)
-    goal = torch.zeros_like(free)
-    goal[torch.arange(n), torch.randint(m, (n,), generator=g), torch.randint(m, (n,), generator=g)] = True
-    field = fmm_distance(free, goal)
-    pos = torch.rand(n, 2, generator=g) * (m + 6) - 3  # some agents near or past the border
-    offsets = waypoint_offsets(4.0)
-    for escape in (0.0, 2.0, 3.5):
-        ops = short_term_goal(field, free, obstacle, pos, offsets, escape, backend="torch")
-        fast = short_term_goal(field, free, obstacle, pos, offsets, escape, backend="kernel")
-        assert torch.equal(fast[0], ops[0]) and torch.equal(fast[1], ops[1])
-        assert torch.isfinite(ops[1]).sum() > n // 2 and torch.isinf(ops[1]).any()  # both cases covered
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_waypoint_twin_inputs_cover_found_and_not_found(seed):
+    # The bit-identity walk (tests/test_twins.py) compares the two searches on these inputs: most agents
+    # find a waypoint, some find none.
+    args, _, _ = CASES["planning.lowest_reachable"](seed)
+    _, value = next(t for t in TWINS if t.name == "planning.lowest_reachable").torch_impl(*args)
+    assert torch.isfinite(value).sum() > len(value) // 2 and torch.isinf(value).any()
 
 
-def test_pending_changes_kernel_equals_torch_ops():
+@pytest.mark.parametrize("backend", ["torch", "kernel"])
+def test_pending_changes_flags_maps_that_lost_free_cells(backend):
     g = torch.Generator().manual_seed(4)
-    state = ControllerState.empty(6, 40, torch.device("cpu"))
-    state.plan_free.copy_(torch.rand(6, 40, 40, generator=g) < 0.9)
-    state.free.copy_(state.plan_free & (torch.rand(6, 40, 40, generator=g) < 0.99))
-    state.free[2] = state.plan_free[2]  # a map without pending change
-    state.field.copy_(torch.rand(6, 40, 40, generator=g) * 50)
-    ops = FMMController(0.05, backend="torch")._pending(state)
-    fast = FMMController(0.05, backend="kernel")._pending(state)
-    assert torch.equal(ops[0], fast[0]) and torch.equal(ops[1], fast[1])
-    assert ops[0].tolist() == [True, True, False, True, True, True] and torch.isinf(ops[1][2])
+    plan_free = torch.rand(6, 40, 40, generator=g) < 0.9
+    free = plan_free & (torch.rand(6, 40, 40, generator=g) < 0.99)
+    free[2] = plan_free[2]  # a map without pending change
+    field = torch.rand(6, 40, 40, generator=g) * 50
+    pending, lowest = pending_changes(plan_free, free, field, backend)
+    assert pending.tolist() == [True, True, False, True, True, True] and torch.isinf(lowest[2])
+    assert lowest[0] == field[0][plan_free[0] & ~free[0]].min()
 
 
 def test_backend_changes_nothing_in_goal_periods():
@@ -307,6 +290,41 @@ def test_subset_calls_leave_the_buffers_alone():
     action = ctl(_synthetic(obstacle[:2], torch.full((2, 2), -0.5)))["action"]
     assert action.shape == (2,)
     assert all(torch.equal(v, getattr(ctl.state, k)) for k, v in before.items())
+
+
+def _bumped(ctl, n=3, **kw):
+    """``ctl`` after two calls on a walled window, the second with blocked forward moves: collision marks."""
+    obstacle = torch.zeros(n, 16, 16, dtype=torch.bool)
+    obstacle[:, 4, :] = True
+    ctl(_synthetic(obstacle, torch.full((n, 2), 0.5)))
+    blocked = torch.ones(n, 1, dtype=torch.bool)
+    return ctl(_synthetic(obstacle, torch.full((n, 2), 0.5), collision=blocked, **kw))
+
+
+def test_all_false_resets_change_nothing():
+    quiet, flagged = FMMController(0.05, agent_radius=0.0), FMMController(0.05, agent_radius=0.0)
+    _bumped(quiet)
+    _bumped(flagged, is_init=torch.zeros(3, 1, dtype=torch.bool))  # an all-False is_init: no env reset
+    assert flagged.state.collision.any()
+    before = {k: v.clone() for k, v in vars(flagged.state).items()}
+    assert all(torch.equal(v, getattr(quiet.state, k)) for k, v in before.items())
+    flagged.reset_state(torch.zeros(3, 1, dtype=torch.bool))  # an all-False "_reset" mask
+    assert all(torch.equal(v, getattr(flagged.state, k)) for k, v in before.items())
+
+
+def test_partial_reset_clears_only_its_envs():
+    ctl = FMMController(0.05, agent_radius=0.0)
+    _bumped(ctl)
+    before = {k: v.clone() for k, v in vars(ctl.state).items()}
+    ctl.reset_state(torch.tensor([False, True, False]))
+    s = ctl.state
+    assert not s.collision[1].any() and not s.obstacle[1].any() and s.period_step[1] == ctl.period
+    for name in ("collision", "obstacle", "period_step", "field"):
+        assert torch.equal(getattr(s, name)[0::2], before[name][0::2]), name
+    with pytest.raises(ValueError, match="one flag per env"):
+        ctl.reset_state(torch.ones(2, dtype=torch.bool))
+    ctl.reset_state()
+    assert ctl.state is None
 
 
 # -------------------------------------------------------------------------------------------- in the scenes

@@ -6,7 +6,8 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from sea_torchrl.planning.controller import FMMController, goal_to_cell
+from sea_torchrl.geometry import goal_to_cell
+from sea_torchrl.planning.controller import FMMController
 from sea_torchrl.planning.frontier import (
     NearestFrontier,
     RandomGoal,

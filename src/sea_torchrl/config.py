@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from sea_torchrl.backend import BACKENDS
 from sea_torchrl.camera import Camera
 from sea_torchrl.mapping.projection import HeightBands
+from sea_torchrl.planning.controller import GOAL_RADIUS_M, PERIOD, REACH_RADIUS_M, REPLAN_INTERVAL
 from sea_torchrl.sim.scenes import SPLIT_SEEDS, HouseSpec
 from sea_torchrl.sim.segmentation import SegmentationNoise
 
@@ -92,13 +93,13 @@ class MappingConfig:
 class PlannerConfig:
     """Long-term goal periods and the FMM controller that turns a goal into low-level actions."""
 
-    goal_period: int = 25  # mu, low-level steps per long-term goal (DESIGN default; one outer env step)
+    goal_period: int = PERIOD  # mu, low-level steps per long-term goal (paper: 25; one outer env step)
     # Controller calls between warm re-solves after relevant new obstacles (1 = at once, like a re-solve
     # every step); null = only when the agent is stuck. null: on val (nearest_frontier, 50 episodes) CovP was
     # 71.1 against 71.2 m^2 with 4, for 0.09 instead of 0.22 fmm_distance calls per step (docs/explorers.md).
-    replan_interval: Optional[int] = None  # noqa: UP045 (OmegaConf reads typing.Optional, not int | None)
-    goal_radius: float = 0.25  # metres, radius of the goal set around the chosen goal cell
-    reach_radius: float = 0.25  # metres from the goal set that count as reached
+    replan_interval: Optional[int] = REPLAN_INTERVAL  # noqa: UP045 (OmegaConf reads typing.Optional)
+    goal_radius: float = GOAL_RADIUS_M  # metres, radius of the goal set around the chosen goal cell
+    reach_radius: float = REACH_RADIUS_M  # metres from the goal set that count as reached
 
     def __post_init__(self) -> None:
         check(self.goal_period >= 1, f"goal_period must be >= 1; got {self.goal_period}")

@@ -39,6 +39,17 @@ def _table() -> tuple[Twin, ...]:
     # --- sim (the simulator's twins are listed below this line)
     # --- mapping (the mapping's twins are listed below this line)
     # --- planning (the planner's twins are listed below this line)
+    from sea_torchrl.planning import _controller_kernel as ck  # noqa: PLC0415 - numba loads slowly
+    from sea_torchrl.planning import _fmm_kernel, controller, dilate, fmm, waypoints, windows  # noqa: PLC0415
+
+    twins.append(Twin("planning.fmm_sweeps", fmm._sweep_box_torch, _fmm_kernel.sweep_box_kernel))
+    twins.append(Twin("planning.or_window", windows._or_window_torch, ck.or_window_kernel))
+    twins.append(Twin("planning.stamp_new_obstacles", dilate._stamp_new_obstacles_torch,
+                      ck.stamp_new_obstacles_kernel))
+    twins.append(Twin("planning.pending_changes", controller._pending_changes_torch,
+                      ck.pending_changes_kernel))
+    twins.append(Twin("planning.lowest_reachable", waypoints._lowest_reachable_torch,
+                      ck.lowest_reachable_kernel))
     return tuple(twins)
 
 

@@ -135,7 +135,7 @@ def run(device: str = "cpu", n: int = 64, size: int = 128, repeats: int = 5,
     in every map, after 5 in 8 maps, and with no change; scikit-fmm solves each new map cold, as SemExp
     does. The error columns compare with scikit-fmm (``order=1``) on the cells both reach, and count cells
     that one side reaches and the other not. "torch ops" times the same solves with ``backend="torch"``
-    (on a CPU, ``backend`` otherwise runs the compiled sweeps of :mod:`sea_torchrl.planning.fmm_kernel`).
+    (on a CPU, ``backend`` otherwise runs the compiled sweeps of ``sea_torchrl.planning._fmm_kernel``).
 
     Args:
         device: where ``fmm_distance`` runs ("cpu", "cuda").

@@ -5,6 +5,8 @@ one map at a time. :func:`dilate_disk` does the same for a batch of maps in a fe
 stack of rows, so the dilation is, for each row offset ``dy``, a horizontal dilation by the half-width
 ``floor(sqrt(r^2 - dy^2))`` (a difference of row prefix sums), shifted by ``dy`` and or-ed in. That is
 ``r + 1`` distinct widths and ``2 r + 1`` shifted ors, instead of ``(2 r + 1)^2`` shifted ors.
+:func:`stamp_new_obstacles` keeps an inflated map up to date as obstacles accumulate, stamping the disk
+around the new cells only.
 
 Examples:
     >>> import torch
@@ -22,6 +24,8 @@ from __future__ import annotations
 import math
 
 import torch
+
+from sea_torchrl.backend import use_kernel
 
 
 def disk_offsets(radius: float) -> torch.Tensor:
@@ -96,3 +100,57 @@ def dilate_disk(mask: torch.Tensor, radius: int) -> torch.Tensor:
         # Set cells of row y dilate row y + dy: write the horizontal dilation shifted down by dy.
         out[:, r + dy:r + dy + h] |= rows[k]
     return out[:, r:r + h]
+
+
+def stamp_new_obstacles(obstacle: torch.Tensor, collision: torch.Tensor, raw: torch.Tensor,
+                        free: torch.Tensor, fresh: torch.Tensor, disk: torch.Tensor, radius: int,
+                        backend: str = "auto") -> None:
+    """Bring ``raw`` and ``free = ~dilate_disk(raw, radius)`` up to date with new obstacle cells, in place.
+
+    ``raw`` becomes ``obstacle | collision``. On the maps not ``fresh`` raw cells only accumulate (the
+    caller's invariant), so ``free`` loses the ``disk`` around each cell that became raw, and is otherwise
+    kept; the ``fresh`` maps' ``free`` is left for the caller to recompute from scratch.
+
+    Args:
+        obstacle, collision: (N, P, P) bool, the two sources of raw obstacles.
+        raw: (N, P, P) bool, the ``obstacle | collision`` that ``free`` was inflated from; updated.
+        free: (N, P, P) bool, ``~dilate_disk(raw, radius)``; updated on the maps not ``fresh``.
+        fresh: (N,) bool, maps whose ``free`` the caller recomputes.
+        disk: (D, 2) int64 ``disk_offsets(radius)``.
+        radius: cells, the disk's radius.
+        backend: torch ops or, on a CPU, the loop of ``planning._controller_kernel`` (the same maps;
+            :data:`~sea_torchrl.backend.BACKENDS`).
+
+    Examples:
+        >>> raw = torch.zeros(1, 3, 3, dtype=torch.bool); free = ~raw
+        >>> obstacle = raw.clone(); obstacle[0, 1, 1] = True
+        >>> stamp_new_obstacles(obstacle, raw.clone(), raw, free, torch.tensor([False]), disk_offsets(1), 1)
+        >>> free[0].int().tolist()
+        [[1, 0, 1], [0, 0, 0], [1, 0, 1]]
+    """
+    if use_kernel(backend, raw.device):
+        from sea_torchrl.planning._controller_kernel import stamp_new_obstacles_kernel  # noqa: PLC0415 - numba
+
+        return stamp_new_obstacles_kernel(obstacle, collision, raw, free, fresh, disk, radius)
+    return _stamp_new_obstacles_torch(obstacle, collision, raw, free, fresh, disk, radius)
+
+
+def _stamp_new_obstacles_torch(obstacle: torch.Tensor, collision: torch.Tensor, raw: torch.Tensor,
+                               free: torch.Tensor, fresh: torch.Tensor, disk: torch.Tensor,
+                               radius: int) -> None:
+    """:func:`stamp_new_obstacles` in torch ops: a scatter of the disk around the new cells, or a dense
+    dilation of the maps that gained them where that is cheaper."""
+    now = obstacle | collision
+    grown = (now & ~raw).masked_fill_(fresh[:, None, None], False).nonzero()  # (K, 3) map, row, col
+    raw.copy_(now)
+    if len(grown) == 0:
+        return
+    if len(grown) * len(disk) > now.numel() // 4:  # many new cells: a dense pass is cheaper
+        idx = grown[:, 0].unique()
+        free[idx] = ~dilate_disk(now[idx], radius)
+        return
+    size = raw.shape[-1]
+    cells = grown[:, None, 1:] + disk[None]  # (K, D, 2)
+    ok = ((cells >= 0) & (cells < size)).all(-1)
+    flat = (grown[:, :1] * size + cells[..., 0]) * size + cells[..., 1]
+    free.view(-1)[flat[ok]] = False

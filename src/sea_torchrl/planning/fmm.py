@@ -1,51 +1,30 @@
 """Batched geodesic distance fields on occupancy grids: the planner's replacement for scikit-fmm.
 
-SemExp and Neural-SLAM (``fmm_planner.py``) call ``skfmm.distance`` once per map and step. Here one call
-solves a whole batch, on CPU or CUDA with the same code, and can re-solve from the previous field. On a CPU
-the sweeps run by default as the compiled loop of :mod:`~sea_torchrl.planning.fmm_kernel`, which follows the
-torch ops' schedule and rounding and gives the same field bit for bit (``backend``).
+:func:`fmm_distance` gives, for a batch of maps at once, the field ``skfmm.distance(phi, dx=1, order=1)``
+gives SemExp's planner one map at a time: distances in cells from each map's goal cells through its
+traversible cells, ``inf`` where no path reaches. It runs on a CPU or CUDA with the same code, and re-solves
+from the previous field (``init``) when the map changed a little.
 
-**Discretisation.** The first-order upwind eikonal scheme of ``skfmm.distance(phi, dx=1, order=1)``, in
-cells: goal cells hold 0, and every other traversible cell the value ``u`` with ``(u - a)^2 + (u - b)^2 = 1``,
-``a = min(left, right)``, ``b = min(up, down)``, or ``u = min(a, b) + 1`` where ``|a - b| >= 1``. This is
-SemExp's call, ``phi = ma.masked_values(traversible, 0); phi[goal] = 0``: skfmm freezes ``phi == 0`` cells
-at 0, and as ``phi`` never changes sign it marches every other value from them, with no interface offset
-(``phi = -1`` on the goal puts the zero contour half a cell out: distances about 0.5 less than these).
-Goal cells count as traversible even on an obstacle, as there. ``docs/planner.md`` has the details.
+**Discretisation.** The first-order upwind eikonal scheme, in cells: goal cells hold 0, and every other
+traversible cell the value ``u`` with ``(u - a)^2 + (u - b)^2 = 1``, ``a = min(left, right)``,
+``b = min(up, down)``, or ``u = min(a, b) + 1`` where ``|a - b| >= 1``. Goal cells count as traversible even
+on an obstacle, as with SemExp's ``phi[goal] = 0``.
 
-**Algorithm.** Fast sweeping (Zhao 2005) by diagonals. Sweeping towards ``(+row, +col)``, a cell reads its
-up and left neighbours from this sweep, so the cells of one anti-diagonal are independent and update as one
-vectorised op over the diagonal and the batch: exact Gauss-Seidel. The other directions walk the
-anti-diagonals backwards and the diagonals both ways. Values only decrease, so a sweep that lowers nothing
-proves a fixed point. In eager torch a diagonal's 13 ops cost about 17 us of dispatch plus 2.4 ns per cell,
-so the speed comes from doing fewer of them:
+**Algorithm.** Fast sweeping (Zhao 2005) by diagonals: sweeping towards ``(+row, +col)``, the cells of one
+anti-diagonal are independent and update as one vectorised op over the diagonal and the batch (exact
+Gauss-Seidel); a sweep that lowers nothing proves the fixed point. The field is stored ``(row, col, map)``
+padded by one cell, each sweep walks one family of diagonals both ways at once, starts at the first diagonal
+that can change, and stays in the bounding box of the cells that can. :func:`sweep_job` prepares that work
+and one of two bodies sweeps it: torch ops (any device), or on a CPU the compiled loop of
+``planning._fmm_kernel``, which follows the same schedule and rounding and gives the same field bit for bit
+(``backend``; the ``planning.fmm_sweeps`` pair of :data:`sea_torchrl.twins.TWINS`).
 
-- the field is stored ``(row, col, map)`` padded by one cell, so a diagonal and its neighbours are strided
-  views with the batch contiguous (with ``(map, row, col)`` each cell is its own cache line: 2x slower);
-- each sweep walks one family both ways at once: diagonals ``k`` and ``H + W + 2 - k`` have equal lengths,
-  so one op set updates a (2, length, N) view of both (half the op sets: 1.33x faster);
-- a direction starts at the first diagonal holding a cell whose neighbour was lowered since the cell was
-  last updated; the sweeps stay in the bounding box of the cells that can still change;
-- a warm start re-solves only the cells whose old value may be stale (below).
+**Warm start.** ``init`` is a previous result for the same goal. Where cells became blocked, every old value
+below the smallest old value among them is still exact; the others restart from ``inf`` and the sweeps
+lower them to the new field. A map whose ``init`` is not 0 exactly on its goal cells restarts cold; a map
+with nothing to update costs nothing.
 
-Measured on a 2-core CPU, 64 indoor 128x128 maps, goal about 40 cells away (``sea_torchrl.benchmarks.fmm``,
-table in ``docs/planner.md``): a cold solve takes 8 sweeps, about 114 ms against 129 ms for a loop of
-scikit-fmm, so about parity. Mazes are the bad case (161 sweeps for 81x81: 20x slower than scikit-fmm), as
-every turn of a path costs a sweep. Rejected, as measured before this module: 3x3 min-pool relaxation (15x
-slower than the loop), a row-parallel sweep (slow to converge), ``torch.compile`` (80 s to compile); and as
-measured here: ``(map, row, col)`` strided diagonals (1.7x slower than the loop), Jacobi fast-iterative
-active lists (one cell per iteration: 1.1 s for a warm re-solve), resetting only the dependency shadow of
-new obstacles (its raise sweeps cost what they save: 1.4x slower than cold), ending a sweep where its
-changes die out (no fewer ops).
-
-**Warm start.** ``init`` is a previous result for the same goal. A cell's value depends only on neighbours
-with smaller or, after rounding, equal values, so where cells became blocked every old value below the
-smallest old value ``t`` among them is still exact, and the cells at ``t`` or above restart from ``inf``.
-Cells that became free start from ``inf``. Every value is then exact or ``inf``, an upper bound, and
-sweeping down gives the new field. A map whose ``init`` is not 0 exactly on its goal cells (a new goal, or
-all ``inf``) restarts cold; a map with nothing to update costs nothing. The saving depends on where the map
-changed: after 5 random new obstacle cells in every map about a cold solve, 2x faster when only 8 of 64
-maps changed, 15-30x when none did.
+``docs/planner.md`` has the derivation, the rejected alternatives and the measurements.
 
 Examples:
     >>> import torch
@@ -64,13 +43,8 @@ import math
 
 import torch
 
-from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
-
-#: Finite stand-in for infinity inside the sweeps: ``_BIG - _BIG = 0`` where ``inf - inf`` is NaN, and
-#: ``_BIG + 1 == _BIG`` in float32, so blocked and unreached cells stay exactly ``_BIG``.
-_BIG = 1e30
-#: ``_BIG * _TO_INF`` overflows float32 to ``inf``; a power of two, so distances scale back exactly.
-_TO_INF = 2.0**30
+from sea_torchrl.backend import check_backend, use_kernel
+from sea_torchrl.planning._fmm_shared import BIG, TO_INF, SweepJob
 
 
 def fmm_distance(
@@ -102,7 +76,7 @@ def fmm_distance(
         tol: a cell lowered by at most ``tol`` cells is not counted as changed, so its neighbours are not
             revisited for it; 0 gives the fixed point of the scheme up to float32 rounding.
         backend: who runs the sweeps, one of :data:`~sea_torchrl.backend.BACKENDS`: torch ops (any device)
-            or, on a CPU, the compiled loop of :mod:`~sea_torchrl.planning.fmm_kernel`, which computes the
+            or, on a CPU, the compiled loop of ``planning._fmm_kernel``, which computes the
             same field bit for bit without the per-diagonal dispatch (``auto``: the kernel on a CPU).
 
     Returns:
@@ -131,35 +105,47 @@ def fmm_distance(
     """
     _check_inputs(traversible, goal_mask, init, max_sweeps, tol)
     kernel = use_kernel(check_backend(backend), traversible.device)
+    field, job = sweep_job(traversible, goal_mask, init, bbox)
+    if job is not None:
+        if kernel:
+            from sea_torchrl.planning._fmm_kernel import sweep_box_kernel  # noqa: PLC0415 - numba loads slowly
+
+            sweep_box_kernel(job, max_sweeps, tol)
+        else:
+            _sweep_box_torch(job, max_sweeps, tol)
+    return field
+
+
+def sweep_job(traversible: torch.Tensor, goal_mask: torch.Tensor, init: torch.Tensor | None,
+              bbox: bool) -> tuple[torch.Tensor, SweepJob | None]:
+    """The start field, and what the sweeps must do to it (None: nothing, the start field is the result).
+
+    Takes :func:`fmm_distance`'s arguments, checked. Unreached free cells next to reached ones may be
+    lowered (cold: the goal's neighbours). Maps with none keep their start field; the others need sweeping
+    only around their unreached free cells.
+    """
     free = traversible | goal_mask
     field, reached = _start_field(free, goal_mask, init)
-    # Unreached free cells next to reached ones may be lowered (cold: the goal's neighbours). Maps with none
-    # keep their field; the others need sweeping only around their unreached free cells.
     seeds = free & ~reached & _cross(reached)
     work = _any_per_map(seeds)
     if not bool(work.any()):
-        return field
+        return field, None
     maps = slice(None) if bool(work.all()) else work.nonzero().flatten()
     rows, cols = slice(None), slice(None)
     if bbox:
         # One more cell each side: the reached neighbours the sweeps read.
         r0, r1, c0, c1 = _bounding_box((free & ~reached)[maps])
         rows, cols = slice(max(r0 - 1, 0), r1 + 1), slice(max(c0 - 1, 0), c1 + 1)
-    if kernel:
-        from sea_torchrl.planning.fmm_kernel import solve_box  # noqa: PLC0415 - numba loads slowly
+    return field, SweepJob(field, free, goal_mask, maps, rows, cols, seeds[maps, rows, cols].any(0))
 
-        kernel_threads()
-        n, h, w = field.shape
-        index = torch.arange(n) if isinstance(maps, slice) else maps
-        box = (*rows.indices(h)[:2], *cols.indices(w)[:2])  # the slices' bounds, clipped to the maps
-        solve_box(field.numpy(), free.numpy(), goal_mask.numpy(), index.numpy(), *box,
-                  seeds[maps, rows, cols].any(0).numpy(), -1 if max_sweeps is None else max_sweeps, tol,
-                  max(1, min(torch.get_num_threads(), len(index) // 8)))  # chunks of >= 8 maps
-        return field
-    sweeper = _Sweeper(free[maps, rows, cols], goal_mask[maps, rows, cols], field[maps, rows, cols], tol)
-    sweeper.solve(seeds[maps, rows, cols].any(0), max_sweeps)
-    field[maps, rows, cols] = sweeper.distances()
-    return field
+
+def _sweep_box_torch(job: SweepJob, max_sweeps: int | None, tol: float) -> None:
+    """The sweeps of ``job`` in torch ops: ``job.field``'s box lowered in place (:class:`_Sweeper`)."""
+    maps, rows, cols = job.maps, job.rows, job.cols
+    box = (maps, rows, cols)
+    sweeper = _Sweeper(job.free[box], job.goal_mask[box], job.field[box], tol)
+    sweeper.solve(job.seeds, max_sweeps)
+    job.field[box] = sweeper.distances()
 
 
 def _check_inputs(traversible: torch.Tensor, goal_mask: torch.Tensor, init: torch.Tensor | None,
@@ -230,7 +216,7 @@ def _cross(mask: torch.Tensor) -> torch.Tensor:
 
 
 class _Sweeper:
-    """A batch's field ``(H + 2, W + 2, N)``, padded by one ``_BIG`` cell, and its diagonal sweeps.
+    """A batch's field ``(H + 2, W + 2, N)``, padded by one ``BIG`` cell, and its diagonal sweeps.
 
     Diagonal ``k`` of family 0 holds the padded cells with ``row + col = k``; of family 1, those with
     ``col - row + H + 1 = k``. Interior cells lie on ``k = 2 .. H + W`` in both, and diagonals ``k`` and
@@ -242,11 +228,11 @@ class _Sweeper:
         dev = free.device
         self.h, self.w, self.n, self.tol = h, w, n, tol
         free, goal, field = free.permute(1, 2, 0), goal.permute(1, 2, 0), field.permute(1, 2, 0)
-        self.u = torch.full((h + 2, w + 2, n), _BIG, device=dev)
-        self.u[1:-1, 1:-1] = field.clamp_max(_BIG)
-        # Added to every update: 0 where it applies, _BIG on goal and blocked cells, which keeps them.
-        self.p = torch.full_like(self.u, _BIG)
-        self.p[1:-1, 1:-1].copy_(goal | ~free).mul_(_BIG)
+        self.u = torch.full((h + 2, w + 2, n), BIG, device=dev)
+        self.u[1:-1, 1:-1] = field.clamp_max(BIG)
+        # Added to every update: 0 where it applies, BIG on goal and blocked cells, which keeps them.
+        self.p = torch.full_like(self.u, BIG)
+        self.p[1:-1, 1:-1].copy_(goal | ~free).mul_(BIG)
         # Lowered cells, padded to 8 maps a cell so that "any map" reads 8 bytes at once as one int64.
         self.changed = torch.zeros(h + 2, w + 2, -(-n // 8) * 8, dtype=torch.bool, device=dev)
         self.two = torch.tensor(2.0, device=dev)
@@ -325,9 +311,9 @@ class _Sweeper:
             dirty, fam, count = _cross(self.sweep(fam, dirty)), 1 - fam, count + 1
 
     def distances(self) -> torch.Tensor:
-        """(N, H, W) float32 view of the field, ``inf`` where ``_BIG``."""
+        """(N, H, W) float32 view of the field, ``inf`` where ``BIG``."""
         # A 2-D transpose of the whole buffer, then the crop: 5x faster than copying the permuted crop.
         d = self.u.view(-1, self.n).t().contiguous()
-        # Scaling by 2^30 and back is exact for distances and overflows _BIG to inf: 3x faster than a where.
-        d.mul_(_TO_INF).div_(_TO_INF)
+        # Scaling by 2^30 and back is exact for distances and overflows BIG to inf: 3x faster than a where.
+        d.mul_(TO_INF).div_(TO_INF)
         return d.view(self.n, self.h + 2, self.w + 2)[:, 1:-1, 1:-1]

@@ -1,7 +1,7 @@
 """Heuristic explorers: policies that write a long-term ``goal`` from the local maps, without learning.
 
 All three read the local crops that ``SemanticMapping`` writes and return ``goal`` (N, 2) float32 in
-[-1, 1]^2 in the controller's convention (:func:`~sea_torchrl.planning.controller.goal_to_cell`):
+[-1, 1]^2 in the goal convention of :mod:`sea_torchrl.geometry`:
 
 - :class:`RandomGoal`: uniform over the local map (the paper's random baseline).
 - :class:`NearestFrontier`: Yamauchi (1997): go to the closest frontier cell, an explored free cell next to an
@@ -35,7 +35,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from sea_torchrl.backend import check_backend
-from sea_torchrl.planning.controller import AGENT_RADIUS_M, cell_to_goal
+from sea_torchrl.geometry import AGENT_RADIUS_M, cell_to_goal, squared_cell_distances
 from sea_torchrl.planning.dilate import dilate_disk
 from sea_torchrl.planning.fmm import fmm_distance
 
@@ -104,11 +104,7 @@ def geodesic_from(cell: torch.Tensor, free: torch.Tensor, obstacle: torch.Tensor
         >>> geodesic_from(torch.tensor([[0, 0]]), free, ~free, 0.0)[0, 2, 0]    # around the wall
         tensor(6.)
     """
-    n, h, w = free.shape
-    dev = free.device
-    dr = torch.arange(h, device=dev)[None, :, None] - cell[:, 0, None, None]
-    dc = torch.arange(w, device=dev)[None, None, :] - cell[:, 1, None, None]
-    d2 = dr * dr + dc * dc
+    d2 = squared_cell_distances(cell, free.shape[1:])
     source = d2 == 0
     traversible = free | ((d2 <= escape_radius * escape_radius) & ~obstacle)
     return fmm_distance(traversible, source, backend=backend)

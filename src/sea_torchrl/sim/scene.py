@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from sea_torchrl.categories import FLOOR, NUM_CLASSES, VOID, WALL
+from sea_torchrl.geometry import AGENT_RADIUS_M
 
 #: Room types the generator knows; a loaded floor plan may use any of them or "room".
 ROOM_TYPES: tuple[str, ...] = (
@@ -38,8 +39,8 @@ ROOM_TYPES: tuple[str, ...] = (
     "room",
 )
 
-#: Habitat's default agent radius, metres.
-DEFAULT_AGENT_RADIUS = 0.18
+#: Habitat's default agent radius, metres (the one declared in :mod:`sea_torchrl.geometry`).
+DEFAULT_AGENT_RADIUS = AGENT_RADIUS_M
 #: Cells taller than this (metres) block the agent; lower ones (thresholds, rugs) are stepped over.
 DEFAULT_STEP_HEIGHT = 0.1
 

@@ -1,9 +1,9 @@
-"""The eikonal sweeps' CPU kernel: :class:`~sea_torchrl.planning.fmm._Sweeper`'s schedule, compiled.
+"""The eikonal sweeps' CPU kernel: the schedule of :mod:`~sea_torchrl.planning.fmm`'s torch sweeps, compiled.
 
-In eager torch each diagonal of a sweep costs 13 op dispatches (about 17 us) whatever its length, so
-:func:`~sea_torchrl.planning.fmm.fmm_distance` on a CPU is bound by dispatch, not arithmetic: a cold solve
-of 16 maps of 240 x 240 visits about 3,800 diagonals. This kernel runs the same schedule as one compiled
-loop and computes the same float32 field bit for bit:
+:func:`sweep_box_kernel` is the kernel body of :func:`~sea_torchrl.planning.fmm.fmm_distance`'s sweeps
+(the ``planning.fmm_sweeps`` twin of :mod:`sea_torchrl.twins`): handed the same ``SweepJob`` as the torch
+body, it lowers the same box of the same field, bit for bit, in one compiled call (pad, sweep, write
+back). It follows the torch body's schedule and rounding:
 
 - the same sweeps: diagonals of one family walked both ways at once, each direction starting at the first
   diagonal holding a dirty cell, families alternating, stopping when a sweep lowers nothing (or after
@@ -24,16 +24,55 @@ innermost and contiguous, so it vectorises.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
+import torch
 
+from sea_torchrl.backend import kernel_threads
 from sea_torchrl.kernel_math import fma32
-from sea_torchrl.planning import fmm
+from sea_torchrl.planning._fmm_shared import BIG, SweepJob
+
+#: The padded field's finite infinity (a float32 global: numba freezes it as a constant).
+_BIG = np.float32(BIG)
+
+
+class _SweepArrays(NamedTuple):
+    """The arrays of one :func:`_solve_box` call (numpy views of the job's tensors)."""
+
+    field: np.ndarray  # (N, H, W) float32 start field, inf where unreached; the box of `maps` solved in place
+    free: np.ndarray  # (N, H, W) bool traversible cells, goal cells included
+    goal: np.ndarray  # (N, H, W) bool goal cells
+    maps: np.ndarray  # (M,) int64 the maps to solve, in order
+    seeds: np.ndarray  # (r1 - r0, c1 - c0) bool cells that may disagree with their neighbours at the start
+
+
+class _Box(NamedTuple):
+    """The half-open box of rows ``[r0, r1)`` and columns ``[c0, c1)`` that the sweeps work in."""
+
+    r0: int
+    r1: int
+    c0: int
+    c1: int
+
+
+def sweep_box_kernel(job: SweepJob, max_sweeps: int | None, tol: float) -> None:
+    """:func:`~sea_torchrl.planning.fmm.fmm_distance`'s sweeps as one compiled call: ``job.field`` lowered
+    in place (the torch body's arguments: the job, the sweep cap (None: none), the tolerance in cells)."""
+    kernel_threads()
+    n, h, w = job.field.shape
+    index = torch.arange(n) if isinstance(job.maps, slice) else job.maps
+    box = _Box(*job.rows.indices(h)[:2], *job.cols.indices(w)[:2])  # the slices' bounds, clipped to the maps
+    arrays = _SweepArrays(job.field.numpy(), job.free.numpy(), job.goal_mask.numpy(), index.numpy(),
+                          job.seeds.numpy())
+    chunks = max(1, min(torch.get_num_threads(), len(index) // 8))  # chunks of >= 8 maps
+    _solve_box(arrays, box, -1 if max_sweeps is None else max_sweeps, tol, chunks)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _diagonal(fam: int, k: int, h: int, w: int) -> tuple[int, int, int, int]:
-    """Padded ``(row, col)`` of the top cell of diagonal ``k`` of ``fam`` (``_Sweeper._first``), its
+    """Padded ``(row, col)`` of the top cell of diagonal ``k`` of ``fam`` (as the torch sweeper's), its
     length, and the column step from one cell to the next one down (family 0 runs down-left)."""
     if fam == 0:
         r0, r1 = max(1, k - w), min(h, k - 1)
@@ -83,24 +122,18 @@ def _commit(u, fam, k, h, w, m0, m1, new, tol, changed):
         changed[r - 1, c - 1] = lowered
 
 
-#: The padded field's finite infinity, as the torch path's (a float32 global: numba freezes it as a constant).
-_BIG = np.float32(fmm._BIG)
-
-
 @numba.njit(cache=True, nogil=True)
-def solve_box(field, free, goal, maps, r0, r1, c0, c1, seeds, max_sweeps, tol, chunks):
-    """``fmm._Sweeper``'s whole job on a box of some maps: pad, sweep, write back, in one compiled call.
+def _solve_box(a, box, max_sweeps, tol, chunks):
+    """The torch sweeps' whole job on a box of some maps: pad, sweep, write back.
 
     Args:
-        field: (N, H, W) float32 start field (``inf`` where unreached); the box of ``maps`` is solved in
-            place.
-        free, goal: (N, H, W) bool traversible (goal cells included) and goal cells.
-        maps: (M,) int64 the maps to solve, in order.
-        r0, r1, c0, c1: the box, half-open rows and columns.
-        seeds: (r1 - r0, c1 - c0) bool cells that may disagree with their neighbours at the start.
+        a: :class:`_SweepArrays`; the box of ``a.maps`` in ``a.field`` is lowered in place.
+        box: :class:`_Box`.
         max_sweeps, tol, chunks: as :func:`sweep_to_fixed_point`.
     """
-    h, w, m = r1 - r0, c1 - c0, maps.shape[0]
+    field, free, goal, maps = a.field, a.free, a.goal, a.maps
+    r0, c0 = box.r0, box.c0
+    h, w, m = box.r1 - r0, box.c1 - c0, maps.shape[0]
     u = np.full((h + 2, w + 2, m), _BIG, np.float32)
     pen = np.full((h + 2, w + 2, m), _BIG, np.float32)
     zero = np.float32(0.0)
@@ -110,7 +143,7 @@ def solve_box(field, free, goal, maps, r0, r1, c0, c1, seeds, max_sweeps, tol, c
                 k, i, j = maps[b], r0 + r, c0 + c
                 u[r + 1, c + 1, b] = min(field[k, i, j], _BIG)
                 pen[r + 1, c + 1, b] = _BIG if goal[k, i, j] or not free[k, i, j] else zero
-    sweep_to_fixed_point(u, pen, seeds, max_sweeps, tol, chunks)
+    sweep_to_fixed_point(u, pen, a.seeds, max_sweeps, tol, chunks)
     inf = np.float32(np.inf)
     for b in range(m):
         k = maps[b]
@@ -122,7 +155,7 @@ def solve_box(field, free, goal, maps, r0, r1, c0, c1, seeds, max_sweeps, tol, c
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def sweep_to_fixed_point(u, pen, seeds, max_sweeps, tol, chunks):
-    """Sweep a padded field in place until no sweep lowers it, as ``_Sweeper.solve`` does.
+    """Sweep a padded field in place until no sweep lowers it, as the torch sweeper's ``solve`` does.
 
     Args:
         u: (H + 2, W + 2, N) float32 C-contiguous field, padded by one ``_BIG`` cell; lowered in place.
