@@ -49,6 +49,8 @@ def test_backend_changes_nothing_but_speed(two_rooms, walled_room):
     fast = _rollout(_env(scenes, 4, noise=noise, seed=3), acts)
     ops = _rollout(_env(scenes, 4, noise=noise, seed=3, backend="torch"), acts)
     assert (fast == ops).all()
+    # The compiled Mersenne Twister for the bleed bytes (opt-in) draws the same numbers too.
+    assert (_rollout(_env(scenes, 4, noise=noise, seed=3, mt_kernel=True), acts) == ops).all()
     with pytest.raises(ValueError, match="backend must be one of"):
         _env([two_rooms], 1, backend="cuda")
 
@@ -76,6 +78,32 @@ def test_partial_reset_only_touches_masked_envs(two_rooms, walled_room):
     assert torch.equal(out["depth"][~mask], before_depth[~mask])
     assert torch.equal(env.step_count, torch.tensor([0, 5, 0, 5]))
     assert not torch.equal(out["pose"][mask], before_pose[mask])
+
+
+def test_an_all_false_reset_mask_changes_nothing(two_rooms, walled_room):
+    # A collector sends one whenever no env is done; nothing is drawn, rendered or restarted.
+    env = _env([two_rooms, walled_room], 3, noise=SegmentationNoise())
+    td = env.reset()
+    for a in _actions(4, 3, 3):
+        td = env.step(td.set("action", a))["next"]
+    before = td.select("depth", "semantic", "pose").clone()
+    rng, noise_rng = env._rng.get_state(), env._noise_rng.get_state()
+    out = env.reset(td.clone().set("_reset", torch.zeros(3, 1, dtype=torch.bool)))
+    assert (out.select("depth", "semantic", "pose") == before).all()
+    assert torch.equal(env.step_count, torch.full((3,), 4))
+    assert torch.equal(env._rng.get_state(), rng) and torch.equal(env._noise_rng.get_state(), noise_rng)
+    td = env.step(out.set("action", torch.zeros(3, dtype=torch.long)))["next"]  # and stepping goes on
+    assert torch.equal(env.step_count, torch.full((3,), 5))
+
+
+def test_an_all_false_step_mask_moves_and_renders_nothing(two_rooms):
+    env = _env([two_rooms], 2, start_pose=torch.tensor([0.6, 0.6, 0.0]))
+    td = env.reset()
+    before = td.select("depth", "semantic", "pose").clone()
+    td.set("action", torch.full((2,), MOVE_FORWARD)).set("_step", torch.zeros(2, dtype=torch.bool))
+    nxt = env.step(td)["next"]
+    assert (nxt.select("depth", "semantic", "pose") == before).all()
+    assert torch.equal(env.step_count, torch.zeros(2, dtype=torch.long)) and not nxt["collision"].any()
 
 
 def test_partial_step_only_moves_masked_envs(two_rooms):

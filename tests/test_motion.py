@@ -12,6 +12,9 @@ from sea_torchrl.sim.motion import (
     step_agents,
     wrap_angle,
 )
+from sea_torchrl.twins import TWINS
+from tests.test_twins import assert_identical
+from tests.twin_cases import CASES
 
 
 def _nav(scene):
@@ -88,27 +91,15 @@ def test_wrap_angle_range():
     assert torch.allclose(torch.cos(wrapped), torch.cos(theta), atol=1e-5)
 
 
-def test_kernel_moves_agents_exactly_as_the_torch_ops():
-    # Random navigable grids, poses (some on cell borders, some at headings of +-pi), actions, cell sizes
-    # and steps: the compiled loop must round every product and sum as the separate torch ops do.
-    gen = torch.Generator().manual_seed(0)
+def test_kernel_moves_agents_exactly_as_the_torch_ops_on_sixty_twin_cases():
+    # The walk of tests/test_twins.py checks three seeds of this case; sixty cover every cell size, step and
+    # turn with headings at +-pi and poses on cell borders, and both outcomes of a forward move.
+    twin = next(t for t in TWINS if t.name == "sim.step_agents")
     moved = blocked = 0
-    for trial in range(60):
-        p, h, w, n = 3, 60, 70, 64
-        res = (0.05, 0.0375, 0.1, 0.025)[trial % 4]
-        nav = torch.rand(p, h, w, generator=gen) > 0.3
-        pose = torch.rand(n, 3, generator=gen) * torch.tensor([w * res, h * res, 2 * math.pi])
-        pose[:, 2] -= math.pi
-        if trial % 5 == 0:
-            pose[:, 2] = torch.tensor([math.pi, -math.pi, math.pi - 1e-7, -math.pi + 1e-7] * (n // 4))
-        if trial % 7 == 0:
-            pose[:, :2] = torch.round(pose[:, :2] / res) * res
-        action = torch.randint(3, (n,), generator=gen)
-        scene = torch.randint(p, (n,), generator=gen)
-        step, turn = (0.25, 0.1, 0.3)[trial % 3], math.radians((30, 10, 45)[trial % 3])
-        out = [step_agents(pose, action, nav, scene, res, forward_step=step, turn_angle=turn, backend=b)
-               for b in ("torch", "kernel")]
-        assert torch.equal(out[0][0], out[1][0]) and torch.equal(out[0][1], out[1][1])
+    for seed in range(60):
+        (pose, *rest), kwargs, _ = CASES[twin.name](seed)
+        out = [body(pose, *rest, **kwargs) for body in (twin.torch_impl, twin.kernel_impl)]
+        assert_identical(*out)
         moved += int(((out[0][0][:, :2] != pose[:, :2]).any(1)).sum())
         blocked += int(out[0][1].sum())
     assert moved > 500 and blocked > 500  # both outcomes exercised

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from sea_torchrl.categories import CLASS_INDEX, FLOOR, NUM_CLASSES, WALL
-from sea_torchrl.sim import torch_random_kernel
+from sea_torchrl.sim import _torch_random_kernel as torch_random_kernel
 from sea_torchrl.sim.segmentation import (
     SIMILAR_CLASS_GROUPS,
     SIMILAR_COUNT,
@@ -20,6 +20,8 @@ from sea_torchrl.sim.segmentation import (
     corrupt_observation,
     random_words,
 )
+from sea_torchrl.twins import TWINS
+from tests.twin_cases import CASES
 
 N, H, W = 6, 48, 64
 OFF = {"confusion_prob": 0.0, "boundary_prob": 0.0, "flip_prob": 0.0, "missing_prob": 0.0,
@@ -134,28 +136,17 @@ def test_kernel_and_torch_backends_give_the_same_labels(knobs):
     assert torch.equal(out[0], semantic) == (knobs == {"boundary_prob": 0.001})
 
 
-@pytest.mark.parametrize("side", [0, 1, 2, 3])
-@pytest.mark.parametrize("threshold", [1, 77, 255, 256])
-def test_label_kernel_bleeds_from_each_side_as_the_torch_ops(side, threshold):
-    # Every frame bleeds from one side (0 left, 1 right, 2 above, 3 below), on an odd-sized image so that
-    # both edges and the tile grid's last partial tile are exercised; the coins compare as ``< threshold``.
-    from sea_torchrl.sim import segmentation as seg
-    from sea_torchrl.sim.segmentation_kernel import corrupt_labels
-
-    n, h, w, size = 3, 21, 37, 5
-    gen = torch.Generator().manual_seed(side * 1000 + threshold)
-    semantic = torch.randint(0, NUM_CLASSES, (n, h, w), generator=gen, dtype=torch.uint8)
-    semantic[:, 4:9, 10:20] = 0  # void stays void under misreads
-    offset, tile = seg._draw_regions(semantic, 0.5, size, gen)
-    relabel = seg._draw_confusion(n, 0.6, gen, semantic.device)
-    coins = torch.randint(0, 256, (n, h, w), generator=gen, dtype=torch.uint8)
-    sides = torch.full((n,), side)
-    expected = seg._bleed(seg._confuse(seg._misread_regions(semantic, offset, tile, size), relabel), sides,
-                          coins if threshold < 256 else None, threshold)
-    out, scratch = torch.empty_like(semantic), torch.empty_like(semantic)
-    corrupt_labels(semantic.numpy(), tile.numpy(), offset.numpy(), size, relabel.numpy(), sides.numpy(),
-                   coins.numpy(), np.uint8(threshold - 1), True, True, True, scratch.numpy(), out.numpy())
-    assert torch.equal(out, expected)
+def test_label_kernel_matches_the_torch_ops_on_every_bleed_side_and_threshold():
+    # The walk of tests/test_twins.py checks three seeds of this case; twenty bleed from every side at every
+    # threshold (on odd-sized images: both edges and the tile grid's last partial tile).
+    twin = next(t for t in TWINS if t.name == "sim.corrupt_labels")
+    seen = set()
+    for seed in range(20):
+        args, _, _ = CASES[twin.name](seed)
+        assert torch.equal(twin.torch_impl(*args), twin.kernel_impl(*args)), seed
+        sides, _, threshold = args[3]
+        seen |= {(int(side), threshold) for side in sides}
+    assert len(seen) == 4 * 5
 
 
 def test_similar_table_matches_the_groups():
@@ -289,9 +280,6 @@ def test_bad_knobs_and_inputs_raise():
         corrupt_observation(depth, semantic, {"flip_prob": 0.1}, gen)
 
 
-CPU = torch.device("cpu")
-
-
 def from_to_words(count: int, generator: torch.Generator) -> torch.Tensor:
     """The reference: torch's own from-to draw that random_words reproduces."""
     return torch.empty(count, dtype=torch.int64).random_(-(2**63), 2**63 - 1, generator=generator)
@@ -307,7 +295,7 @@ def engine_counters(generator: torch.Generator) -> tuple[int, int]:
 def test_random_words_are_the_from_to_draw_and_leave_the_same_generator_state(backend):
     for count in (1, 7, 4096, 131072):
         fast_gen, ref_gen = torch.Generator().manual_seed(count), torch.Generator().manual_seed(count)
-        fast = random_words(count, fast_gen, CPU, backend)
+        fast = random_words(count, fast_gen, backend, mt_kernel=True)
         ref = from_to_words(count, ref_gen)
         assert torch.equal(fast, ref)
         assert torch.equal(fast_gen.get_state(), ref_gen.get_state())
@@ -332,9 +320,9 @@ def test_random_words_kernel_matches_torch_from_any_engine_position():
                 assert torch.equal(words, from_to_words(count, ref)), (seed, before, count)
                 assert torch.equal(ours.get_state(), ref.get_state()), (seed, before, count)
     assert {1, 624, 2} <= lefts  # the positions the comment promises were reached
-    # random_words takes this path on a CPU (and in the doctests of both modules).
+    # random_words takes this path on a CPU with mt_kernel.
     gen, ref = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
-    assert torch.equal(random_words(999, gen, CPU, "kernel"), from_to_words(999, ref))
+    assert torch.equal(random_words(999, gen, "kernel", mt_kernel=True), from_to_words(999, ref))
     assert torch.equal(gen.get_state(), ref.get_state())
 
 
@@ -380,7 +368,7 @@ def test_the_all_ones_draw_becomes_minus_two_to_the_63(left, next_):
         ref, gen = torch.Generator(), torch.Generator()
         ref.set_state(state)
         gen.set_state(state)
-        words = random_words(3, gen, CPU, backend)
+        words = random_words(3, gen, backend, mt_kernel=True)
         expected = from_to_words(3, ref)
         assert torch.equal(words, expected), backend
         assert torch.equal(gen.get_state(), ref.get_state()), backend
@@ -414,7 +402,7 @@ def test_random_words_leave_unknown_generator_states_to_torch():
     ref.set_state(state)
     assert torch_random_kernel.int64_words(10, gen) is None
     assert torch.equal(gen.get_state(), state)
-    assert torch.equal(random_words(700, gen, CPU), from_to_words(700, ref))
+    assert torch.equal(random_words(700, gen, mt_kernel=True), from_to_words(700, ref))
     assert torch.equal(gen.get_state(), ref.get_state())
     assert not torch_random_kernel.fill_words(np.zeros(100, np.uint8), np.zeros(1, np.uint64))
 
@@ -427,11 +415,11 @@ def test_random_words_fall_back_to_torch_when_the_self_check_fails(monkeypatch):
 
     monkeypatch.setattr(torch_random_kernel, "int64_words", never)
     gen, ref = torch.Generator().manual_seed(6), torch.Generator().manual_seed(6)
-    assert torch.equal(random_words(1000, gen, CPU, "auto"), from_to_words(1000, ref))
+    assert torch.equal(random_words(1000, gen, "auto", mt_kernel=True), from_to_words(1000, ref))
     assert torch.equal(gen.get_state(), ref.get_state())
     depth, semantic = frames(seed=1)
     labels = [corrupt_observation(depth, semantic, SegmentationNoise(), torch.Generator().manual_seed(3),
-                                  backend=backend)[1] for backend in ("auto", "torch")]
+                                  backend=backend, mt_kernel=True)[1] for backend in ("auto", "torch")]
     assert torch.equal(labels[0], labels[1])
 
 
@@ -468,7 +456,7 @@ def test_the_self_check_passes_on_this_torch():
 
 def test_auto_and_torch_backends_give_the_same_noise_and_generator_state(monkeypatch):
     # A realistic batch: 8 frames of 128 x 128 labels, every default knob on (the bleed draws its bytes
-    # with random_words), depth noise on too; the kernel must be the path auto takes.
+    # with random_words), depth noise on too; the kernel must be the path auto takes with mt_kernel.
     gen = torch.Generator().manual_seed(21)
     coarse = torch.randint(0, NUM_CLASSES, (8, 16, 16), generator=gen, dtype=torch.uint8)
     semantic = coarse.repeat_interleave(8, 1).repeat_interleave(8, 2).contiguous()
@@ -486,7 +474,7 @@ def test_auto_and_torch_backends_give_the_same_noise_and_generator_state(monkeyp
     for backend in ("auto", "torch"):
         g = torch.Generator().manual_seed(8)
         torch.rand(333, generator=g)  # the engine mid-block, as in a running simulation
-        d, s = corrupt_observation(depth, semantic, noise, g, max_depth=4.5, backend=backend)
+        d, s = corrupt_observation(depth, semantic, noise, g, max_depth=4.5, backend=backend, mt_kernel=True)
         results.append((d, s, g.get_state()))
     assert calls == [8 * 128 * 128 // 8]
     (d0, s0, g0), (d1, s1, g1) = results
@@ -496,4 +484,15 @@ def test_auto_and_torch_backends_give_the_same_noise_and_generator_state(monkeyp
 
 def test_random_words_reject_an_unknown_backend():
     with pytest.raises(ValueError, match="backend"):
-        random_words(4, torch.Generator(), CPU, "numpy")
+        random_words(4, torch.Generator(), "numpy")
+
+
+def test_the_mersenne_twister_kernel_is_off_by_default(monkeypatch):
+    def never(count, generator):
+        raise AssertionError("the Mersenne Twister kernel ran without mt_kernel")
+
+    monkeypatch.setattr(torch_random_kernel, "int64_words", never)
+    gen, ref = torch.Generator().manual_seed(6), torch.Generator().manual_seed(6)
+    assert torch.equal(random_words(1000, gen, "kernel"), from_to_words(1000, ref))
+    depth, semantic = frames(seed=2)
+    corrupt_observation(depth, semantic, SegmentationNoise(), torch.Generator(), backend="kernel")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import torch
@@ -25,6 +26,96 @@ Case = Callable[[int], tuple[tuple, dict, Callable[[Any, tuple, dict], Any]]]
 #: twin name -> case builder. Sections per subpackage, as in sea_torchrl/twins.py.
 CASES: dict[str, Case] = {}
 # --- sim
+
+
+def _step_agents(seed: int):
+    """One action per agent on random navigable grids: cell sizes, forward steps and turns by seed, some
+    headings at +-pi (every 5th seed), some poses on cell borders (every 7th)."""
+    g = torch.Generator().manual_seed(seed)
+    p, h, w, n = 3, 60, 70, 64
+    res = (0.05, 0.0375, 0.1, 0.025)[seed % 4]
+    nav = torch.rand(p, h, w, generator=g) > 0.3
+    pose = torch.rand(n, 3, generator=g) * torch.tensor([w * res, h * res, 2 * math.pi])
+    pose[:, 2] -= math.pi
+    if seed % 5 == 0:
+        pose[:, 2] = torch.tensor([math.pi, -math.pi, math.pi - 1e-7, -math.pi + 1e-7] * (n // 4))
+    if seed % 7 == 0:
+        pose[:, :2] = torch.round(pose[:, :2] / res) * res
+    action, scene = torch.randint(3, (n,), generator=g), torch.randint(p, (n,), generator=g)
+    kwargs = {"forward_step": (0.25, 0.1, 0.3)[seed % 3], "turn_angle": math.radians((30, 10, 45)[seed % 3])}
+    return (pose, action, nav, scene, res), kwargs, returned
+
+
+def _render(seed: int):
+    """Seven views in two walled rooms of other sizes and wall heights (padding in the batch): random boxes
+    of furniture heights, a void patch, decorated wall bands; a 40 x 32 camera, blocks of 3 envs."""
+    from sea_torchrl.camera import Camera  # noqa: PLC0415
+    from sea_torchrl.categories import CLASS_INDEX, FLOOR, VOID, WALL  # noqa: PLC0415
+    from sea_torchrl.sim.render import RayCaster  # noqa: PLC0415
+    from sea_torchrl.sim.scene import Scene, SceneTensors  # noqa: PLC0415
+
+    g = torch.Generator().manual_seed(seed)
+    res, scenes = 0.05, []
+    for (rows, cols), wall_height in (((80, 80), 2.5), ((110, 90), 2.9)):
+        semantic = torch.full((rows, cols), FLOOR, dtype=torch.uint8)
+        height = torch.zeros(rows, cols)
+        for _ in range(8):  # boxes from knee to above the camera
+            r = int(torch.randint(2, rows - 12, (1,), generator=g))
+            c = int(torch.randint(2, cols - 12, (1,), generator=g))
+            semantic[r : r + 10, c : c + 10] = int(torch.randint(3, 40, (1,), generator=g))
+            height[r : r + 10, c : c + 10] = float(torch.rand(1, generator=g)) * 2.0
+        semantic[rows // 2 : rows // 2 + 6, :8] = VOID
+        semantic[[0, -1]], semantic[:, [0, -1]] = WALL, WALL
+        height[semantic == WALL] = wall_height
+        decor = torch.zeros_like(semantic)
+        decor[0, 10:40], decor[:, -1][20:50] = CLASS_INDEX["picture"], CLASS_INDEX["window"]
+        scene = Scene.from_grids(semantic.numpy(), height.numpy(), res, wall_height=wall_height)
+        scenes.append(replace(scene, decor_class=decor.numpy(),
+                              decor_bottom=torch.full((rows, cols), 0.8).numpy(),
+                              decor_top=torch.full((rows, cols), 1.6).numpy()))
+    batch, n = SceneTensors.stack(scenes), 7
+    idx = torch.randint(2, (n,), generator=g)
+    pose = torch.rand(n, 3, generator=g) * torch.tensor([3.5, 3.5, 2 * math.pi])
+    pose += torch.tensor([0.2, 0.2, -math.pi])
+    caster = RayCaster(Camera(image_width=40, image_height=32), res, block_envs=3)
+    depth, semantic = torch.empty(n, 32, 40), torch.empty(n, 32, 40, dtype=torch.uint8)
+    tables, grids = caster._tables_for(torch.device("cpu")), caster._grids_for(batch)
+    args = (caster, tables, grids, batch, idx, pose, depth, semantic)
+    return args, {}, lambda result, args, kwargs: args[-2:]
+
+
+def _corrupt_labels(seed: int):
+    """The label-noise draws on odd-sized frames (both image edges, a partial last tile): region misreads
+    (off every 4th seed), confusions (off every 3rd), the bleed from each frame's side (all four over four
+    seeds) at a threshold of 77, 256 (every pixel), 1, 255 or 0 (none) by seed."""
+    from sea_torchrl.categories import NUM_CLASSES  # noqa: PLC0415
+    from sea_torchrl.sim import segmentation as seg  # noqa: PLC0415
+
+    g = torch.Generator().manual_seed(seed)
+    n, h, w, size = 3, 21, 37, 5
+    semantic = torch.randint(0, NUM_CLASSES, (n, h, w), generator=g, dtype=torch.uint8)
+    semantic[:, 4:9, 10:20] = 0  # void stays void under misreads
+    regions = None if seed % 4 == 3 else seg._draw_regions(semantic, 0.5, size, g)
+    confusion = None if seed % 3 == 2 else seg._draw_confusion(n, 0.6, g, semantic.device)
+    threshold = (77, 256, 1, 255, 0)[seed % 5]
+    coins = None if threshold == 256 else torch.randint(0, 256, (n, h, w), generator=g, dtype=torch.uint8)
+    sides = (seed + torch.arange(n)) % 4
+    return (semantic, regions, confusion, (sides, coins, threshold), size), {}, returned
+
+
+def _random_words(seed: int):
+    """Words from a CPU generator at another place of its engine by seed: fresh, mid-block (odd and even
+    places), about to twist, a block just begun; counts within, on and across block boundaries."""
+    before, count = ((0, 313), (311, 1249), (624, 1), (1247, 625), (1, 5), (625, 1000))[seed % 6]
+    g = torch.Generator().manual_seed(seed)
+    torch.empty(before, dtype=torch.int32).random_(generator=g)  # one engine output per int32
+    return (count, g), {}, lambda result, args, kwargs: (result, args[1].get_state())
+
+
+CASES["sim.step_agents"] = _step_agents
+CASES["sim.render"] = _render
+CASES["sim.corrupt_labels"] = _corrupt_labels
+CASES["sim.random_words"] = _random_words
 # --- mapping
 # --- planning
 

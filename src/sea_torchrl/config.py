@@ -25,7 +25,7 @@ from sea_torchrl.backend import BACKENDS
 from sea_torchrl.camera import Camera
 from sea_torchrl.mapping.projection import HeightBands
 from sea_torchrl.planning.controller import GOAL_RADIUS_M, PERIOD, REACH_RADIUS_M, REPLAN_INTERVAL
-from sea_torchrl.sim.scenes import SPLIT_SEEDS, HouseSpec
+from sea_torchrl.sim.scenes import SCENE_ORDERS, SPLIT_SEEDS, HouseSpec
 from sea_torchrl.sim.segmentation import SegmentationNoise
 
 DEVICES = ("cpu", "cuda")
@@ -49,6 +49,9 @@ class EnvConfig:
     max_steps: int = 500  # episode length in low-level steps (paper: 500)
     forward_step: float = 0.25  # metres per MoveForward (Habitat default)
     turn_angle_deg: float = 30.0  # degrees per TurnLeft / TurnRight (Habitat default)
+    # Bleed bytes of the label noise from a compiled copy of torch's CPU Mersenne Twister, which reads torch's
+    # private generator state: the same numbers, a faster step (docs/rendering.md gives the figure).
+    mt_kernel: bool = False
     camera: Camera = field(default_factory=Camera)
     house: HouseSpec = field(default_factory=HouseSpec)
     noise: SegmentationNoise = field(default_factory=SegmentationNoise)
@@ -64,10 +67,11 @@ class EnvConfig:
             f"num_scenes must lie in [1, size of split {self.split!r}]; got {self.num_scenes}",
         )
         check(
-            self.scene_order in ("random", "cycle"),
-            f"scene_order must be 'random' or 'cycle'; got {self.scene_order!r}",
+            self.scene_order in SCENE_ORDERS,
+            f"scene_order must be one of {SCENE_ORDERS}; got {self.scene_order!r}",
         )
         check(self.max_steps >= 1, f"max_steps must be >= 1; got {self.max_steps}")
+        check(isinstance(self.mt_kernel, bool), f"mt_kernel must be true or false; got {self.mt_kernel!r}")
         check(self.forward_step > 0, f"forward_step must be > 0 metres; got {self.forward_step}")
         check(
             0 < self.turn_angle_deg < 180, f"turn_angle_deg must lie in (0, 180); got {self.turn_angle_deg}"
@@ -78,7 +82,10 @@ class EnvConfig:
 class MappingConfig:
     """Semantic mapping: full and local map sizes and the height bands (cells are the houses' resolution)."""
 
-    map_size: int = 1280  # F, full map cells per side (paper: 1280 cells x 0.0375 m = 48 m)
+    # F, full map cells per side (paper: 1280 cells x 0.0375 m = 48 m). Not env.house.map_size, the bound the
+    # generator keeps houses within (part of the scene cache key), though both default to the paper's 1280:
+    # tests map generated houses onto smaller full maps, where the map's border clamps the agent.
+    map_size: int = HouseSpec.map_size
     local_size: int = 128  # M, local map cells per side around the agent (paper: 128 = 4.8 m)
     bands: HeightBands = field(default_factory=HeightBands)
 

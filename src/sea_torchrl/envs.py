@@ -66,6 +66,7 @@ def make_sim_env(
         step_height=e.house.step_height,
         scene_order=e.scene_order,
         backend=cfg.backend,
+        mt_kernel=e.mt_kernel,
         seed=cfg.seed,
         device=cfg.device,
     )

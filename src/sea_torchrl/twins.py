@@ -37,6 +37,17 @@ class Twin:
 def _table() -> tuple[Twin, ...]:
     twins: list[Twin] = []
     # --- sim (the simulator's twins are listed below this line)
+    from sea_torchrl.sim import _motion_kernel, motion  # noqa: PLC0415 - numba loads slowly
+
+    twins.append(Twin("sim.step_agents", motion._step_agents_torch, _motion_kernel.step_agents_kernel))
+    from sea_torchrl.sim import _render_kernel, render  # noqa: PLC0415
+
+    twins.append(Twin("sim.render", render.RayCaster._render_torch, _render_kernel.render_kernel))
+    from sea_torchrl.sim import _segmentation_kernel, _torch_random_kernel, segmentation  # noqa: PLC0415
+
+    twins.append(Twin("sim.corrupt_labels", segmentation._corrupt_labels_torch,
+                      _segmentation_kernel.corrupt_labels_kernel))
+    twins.append(Twin("sim.random_words", segmentation._random_words_torch, _torch_random_kernel.int64_words))
     # --- mapping (the mapping's twins are listed below this line)
     # --- planning (the planner's twins are listed below this line)
     from sea_torchrl.planning import _controller_kernel as ck  # noqa: PLC0415 - numba loads slowly

@@ -4,9 +4,10 @@ For each N the env (generated houses, the config's camera and noise) takes a few
 stage of a step is called again on that state with ``backend="torch"`` and ``"kernel"`` in alternate
 rounds (:func:`~sea_torchrl.benchmarks.backends.median_ms`): the agents' motion
 (:func:`~sea_torchrl.sim.motion.step_agents`), the render (:class:`~sea_torchrl.sim.render.RayCaster`),
-the bleed's random bytes (:func:`~sea_torchrl.sim.segmentation.random_words`), the whole label and depth
-noise (:func:`~sea_torchrl.sim.segmentation.corrupt_observation`) and the env's whole ``_step``. Each
-backend computes the same numbers (tested), so only the time differs.
+the bleed's random bytes (:func:`~sea_torchrl.sim.segmentation.random_words`; the kernel column is torch's
+own generator unless ``env.mt_kernel=true``), the whole label and depth noise
+(:func:`~sea_torchrl.sim.segmentation.corrupt_observation`) and the env's whole ``_step``. Each backend
+computes the same numbers (tested), so only the time differs.
 
 Examples:
     >>> from sea_torchrl.config import EnvConfig, RunConfig
@@ -58,9 +59,10 @@ def time_stages(
         "motion": lambda b: step_agents(env.pose, action, scenes.navigable, env.scene_idx, scenes.resolution,
                                         forward_step=env.forward_step, turn_angle=env.turn_angle, backend=b),
         "render": render,
-        "bleed bytes": lambda b: random_words(words, noise_rng, semantic.device, b),
+        "bleed bytes": lambda b: random_words(words, noise_rng, b, env.mt_kernel),
         "label + depth noise": lambda b: corrupt_observation(depth, semantic, noise, noise_rng,
-                                                             max_depth=env.camera.max_depth, backend=b),
+                                                             max_depth=env.camera.max_depth, backend=b,
+                                                             mt_kernel=env.mt_kernel),
         "env _step": step,
     }
     times = median_ms(stages, repeats)

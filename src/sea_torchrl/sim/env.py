@@ -1,4 +1,9 @@
-"""`IndoorExplorationEnv`: a natively batched TorchRL env over procedural (or user-given) 2.5-D houses."""
+"""`IndoorExplorationEnv`: a natively batched TorchRL env over procedural (or user-given) 2.5-D houses.
+
+Build it from a list of scenes (:func:`~sea_torchrl.sim.scenes.load_split`,
+:func:`~sea_torchrl.sim.scene_io.load_scene`, ...) or, from a run config, with
+:func:`sea_torchrl.envs.make_sim_env`; the class docstring is its env card.
+"""
 
 from __future__ import annotations
 
@@ -17,10 +22,8 @@ from sea_torchrl.masks import masked_envs, reset_envs
 from sea_torchrl.sim.motion import NUM_ACTIONS, NavigableSampler, is_navigable, step_agents
 from sea_torchrl.sim.render import RayCaster
 from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Scene, SceneTensors
+from sea_torchrl.sim.scenes import SCENE_ORDERS
 from sea_torchrl.sim.segmentation import SegmentationNoise, corrupt_observation
-
-#: How reset picks each env's scene from the pool.
-SCENE_ORDERS = ("random", "cycle")
 
 
 class IndoorExplorationEnv(EnvBase):
@@ -40,8 +43,8 @@ class IndoorExplorationEnv(EnvBase):
       reward transforms stacked on this env.
     - termination: never ``terminated``; ``truncated`` (and ``done``) after ``max_steps`` steps.
     - reset: each reset env draws a scene of its pool (``scene_order``) and a uniformly random navigable
-      start with a uniform heading, or ``start_pose``; ``"_reset"`` resets only the masked envs and
-      ``"_step"`` steps only the masked envs.
+      start with a uniform heading, or ``start_pose``; ``"_reset"`` resets only the masked envs (an
+      all-False mask changes nothing) and ``"_step"`` steps only the masked envs (likewise).
 
     The ground truth stays out of the observations: :attr:`scenes` (the padded scene batch) and
     :attr:`scene_idx` (each env's scene) serve metrics.
@@ -62,6 +65,9 @@ class IndoorExplorationEnv(EnvBase):
         start_pose: (N, 3) or (3,) float32 fixed start pose(s) instead of random ones; must be navigable.
         backend: how motion, rendering and label noise run, one of :data:`~sea_torchrl.backend.BACKENDS`
             (``auto``: the compiled kernels on a CPU, torch ops elsewhere; the observations are the same).
+        mt_kernel: draw the label noise's bleed bytes with the compiled copy of torch's CPU Mersenne
+            Twister, which reads torch's private generator state (the same observations, a faster step;
+            see :func:`~sea_torchrl.sim.segmentation.random_words`).
         seed: the env's seed (scenes, starts and noise draw from it).
         device: where the state and the observations live.
 
@@ -91,6 +97,7 @@ class IndoorExplorationEnv(EnvBase):
         scene_order: str = "random",
         start_pose: torch.Tensor | Sequence[float] | None = None,
         backend: str = "auto",
+        mt_kernel: bool = False,
         seed: int = 0,
         device: torch.device | str = "cpu",
     ) -> None:
@@ -106,8 +113,11 @@ class IndoorExplorationEnv(EnvBase):
                 f"{turn_angle_deg}, {max_steps}"
             )
         check_backend(backend)
+        if not isinstance(mt_kernel, bool):
+            raise TypeError(f"mt_kernel must be a bool; got {mt_kernel!r}")
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.backend = backend
+        self.mt_kernel = mt_kernel
         self.camera = camera if camera is not None else Camera()
         self.noise = noise if noise is not None else SegmentationNoise()
         self.forward_step = float(forward_step)
@@ -193,7 +203,8 @@ class IndoorExplorationEnv(EnvBase):
         idx = slice(None) if envs is None else envs
         depth, semantic = self._caster(self.scenes, self.scene_idx[idx], self.pose[idx])
         return corrupt_observation(depth, semantic, self.noise, self._noise_rng,
-                                   max_depth=self.camera.max_depth, backend=self.backend)
+                                   max_depth=self.camera.max_depth, backend=self.backend,
+                                   mt_kernel=self.mt_kernel)
 
     def _draw_episodes(self, envs: torch.Tensor) -> None:
         """New scene and start pose for the envs indexed by ``envs``."""
@@ -217,14 +228,15 @@ class IndoorExplorationEnv(EnvBase):
         n = self.batch_size[0]
         # The first reset draws every env, whatever the mask: none has an observation yet.
         envs = reset_envs(tensordict if self._last_depth is not None else None, n, self.device)
-        self._draw_episodes(envs)
-        depth, semantic = self._observe(envs)
-        if self._last_depth is None or len(envs) == n:
-            self._last_depth, self._last_semantic = depth, semantic
-        else:
-            # Fresh tensors, never mutated later: envs not reset keep their last observation.
-            self._last_depth = self._last_depth.index_copy(0, envs, depth)
-            self._last_semantic = self._last_semantic.index_copy(0, envs, semantic)
+        if len(envs):  # an all-False mask (collectors send one) draws and renders nothing
+            self._draw_episodes(envs)
+            depth, semantic = self._observe(envs)
+            if self._last_depth is None or len(envs) == n:
+                self._last_depth, self._last_semantic = depth, semantic
+            else:
+                # Fresh tensors, never mutated later: envs not reset keep their last observation.
+                self._last_depth = self._last_depth.index_copy(0, envs, depth)
+                self._last_semantic = self._last_semantic.index_copy(0, envs, semantic)
         return self._output(collision=torch.zeros(n, dtype=torch.bool, device=self.device), with_reward=False)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -248,9 +260,10 @@ class IndoorExplorationEnv(EnvBase):
             self.pose[envs] = new_pose[envs]
             self.step_count[envs] += 1
             collision = collision & tensordict.get("_step").reshape(n)
-            depth, semantic = self._observe(envs)
-            self._last_depth = self._last_depth.index_copy(0, envs, depth)
-            self._last_semantic = self._last_semantic.index_copy(0, envs, semantic)
+            if len(envs):  # an all-False mask renders nothing
+                depth, semantic = self._observe(envs)
+                self._last_depth = self._last_depth.index_copy(0, envs, depth)
+                self._last_semantic = self._last_semantic.index_copy(0, envs, semantic)
         return self._output(collision=collision, with_reward=True)
 
     def _output(self, collision: torch.Tensor, with_reward: bool) -> TensorDictBase:

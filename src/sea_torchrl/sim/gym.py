@@ -178,3 +178,6 @@ class IndoorExplorationVectorGym(VectorEnv):
         self._needs_reset = truncated.copy()
         reward = nxt["reward"][:, 0].cpu().numpy().astype(np.float64)
         return _to_numpy(nxt), reward, np.zeros(self.num_envs, bool), truncated, {}
+
+
+__all__ = ["IndoorExplorationGym", "IndoorExplorationVectorGym"]

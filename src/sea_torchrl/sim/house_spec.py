@@ -44,7 +44,8 @@ class HouseSpec:
 
     #: Metres per cell; the paper's full map is 1280 cells = 48 m, so 0.0375 m.
     resolution: float = 0.0375
-    #: Side of the agent's full map in cells; the house plus its void margin must fit inside it.
+    #: Side in cells of the map a house plus its void margin must fit in (the paper's full map, 1280 cells);
+    #: the mapping's own full map is ``mapping.map_size`` in the run config, which defaults to this value.
     map_size: int = 1280
     #: Fewest rooms of a house (a hallway counts as a room).
     min_rooms: int = 3

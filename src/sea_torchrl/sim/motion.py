@@ -1,6 +1,9 @@
 """Agent motion on a navigable grid: discrete actions, collision checks, start sampling.
 
-Pure batched functions over ``[N]`` agents living in a :class:`~sea_torchrl.sim.scene.SceneTensors` batch.
+Pure batched functions over ``[N]`` agents living in a :class:`~sea_torchrl.sim.scene.SceneTensors` batch:
+:func:`step_agents` applies one action per agent (torch ops, or on a CPU its compiled twin in
+``sim/_motion_kernel.py``: the same poses and collisions), :func:`is_navigable` tests world points,
+:class:`NavigableSampler` draws start cells.
 
 Examples:
     >>> import math, torch
@@ -16,14 +19,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import torch
 
 from sea_torchrl.backend import use_kernel
-
-#: Action indices of the discrete action space (Habitat's order: forward, turn left, turn right).
-MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2
-NUM_ACTIONS = 3
+from sea_torchrl.sim.actions import MOVE_FORWARD, NUM_ACTIONS, TURN_LEFT, TURN_RIGHT, substep_count
 
 
 def wrap_angle(theta: torch.Tensor) -> torch.Tensor:
@@ -79,24 +78,27 @@ def step_agents(
         forward_step: metres per forward move.
         turn_angle: radians per turn.
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`: torch ops, or on a CPU the compiled loop
-            :func:`~sea_torchrl.sim.motion_kernel.step_poses` (the same poses and collisions).
+            (the same poses and collisions).
 
     Returns:
         new pose (N, 3) float32 and collision (N,) bool.
     """
+    args = (pose, action, navigable, scene_idx, resolution)
+    if not use_kernel(backend, pose.device):
+        return _step_agents_torch(*args, forward_step=forward_step, turn_angle=turn_angle)
+    from sea_torchrl.sim._motion_kernel import step_agents_kernel  # noqa: PLC0415 - numba loads slowly
+
+    return step_agents_kernel(*args, forward_step=forward_step, turn_angle=turn_angle)
+
+
+def _step_agents_torch(
+    pose: torch.Tensor, action: torch.Tensor, navigable: torch.Tensor, scene_idx: torch.Tensor,
+    resolution: float, *, forward_step: float, turn_angle: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`step_agents` with torch ops (any device): new pose (N, 3) float32, collision (N,) bool."""
     x, y, theta = pose.unbind(-1)
     cos_theta, sin_theta = torch.cos(theta), torch.sin(theta)
-    # Sub-steps of at most half a cell, so that no cell on the way is skipped.
-    k = max(1, math.ceil(forward_step / (0.5 * resolution)))
-    if use_kernel(backend, pose.device):
-        from sea_torchrl.sim.motion_kernel import step_poses  # noqa: PLC0415 - numba loads slowly
-
-        new_pose = torch.empty_like(pose)
-        collision = torch.empty(pose.shape[0], dtype=torch.bool)
-        step_poses(pose.numpy(), action.numpy(), cos_theta.numpy(), sin_theta.numpy(), navigable.numpy(),
-                   scene_idx.numpy(), np.float32(resolution), np.float32(forward_step),
-                   np.float32(turn_angle), k, new_pose.numpy(), collision.numpy())
-        return new_pose, collision
+    k = substep_count(forward_step, resolution)
     forward = action == MOVE_FORWARD
     turn = torch.where(action == TURN_LEFT, turn_angle, 0.0) - torch.where(
         action == TURN_RIGHT, turn_angle, 0.0
@@ -159,3 +161,7 @@ class NavigableSampler:
         k = torch.floor(u * self.counts[scene_idx]).long().clamp_max(self.counts[scene_idx] - 1)
         flat = self.table[scene_idx, k]
         return torch.stack((flat // self.width, flat % self.width), -1)
+
+
+__all__ = ["MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "NUM_ACTIONS", "wrap_angle", "is_navigable",
+           "step_agents", "NavigableSampler"]

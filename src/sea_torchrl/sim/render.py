@@ -38,91 +38,29 @@ Examples:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import fields
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
+from sea_torchrl.backend import check_backend, use_kernel
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING, NUM_CLASSES
+from sea_torchrl.sim._render_tables import (
+    DECOR_FLAG,
+    FAR_CELLS,
+    HEIGHT_TOLERANCE,
+    CameraTables,
+    SceneGrids,
+    pack_height_code,
+)
 from sea_torchrl.sim.scene import SceneTensors
 
-#: Bit set in a cell's class code when the cell carries a wall decoration (the 41 classes use bits 0..5).
-DECOR_FLAG = 128
-#: Heights closer than this (metres) are one surface when deciding whether a face separates two samples:
-#: packed heights keep 16 significant bits (3e-5 m at 2 m, see :func:`pack_height_code`).
-HEIGHT_TOLERANCE = 1e-3
 #: Envs rendered per vectorised block on a CPU (cache blocking): a block of 16 keeps its ~12 MB of
 #: per-sample buffers in cache. Measured on a 2-core Xeon, generated houses, N = 64: 27% faster than one
 #: block of 64 on one thread, within 10% of the best block size (16 to 32) on two. CUDA devices render the
 #: whole batch at once.
 CPU_BLOCK_ENVS = 16
-#: Horizontal distance in cells given to samples beyond a column's range: they land outside every grid,
-#: where cells are empty, so they never hit.
-_FAR_CELLS = 1.0e6
-
-
-def pack_height_code(rel_height: torch.Tensor, code: torch.Tensor) -> torch.Tensor:
-    """Float32 heights carrying a uint8 code in their lowest 8 mantissa bits, so that one gather reads both.
-
-    The height is rounded to 16 significant bits first (relative error below 2**-16).
-
-    Args:
-        rel_height: (...) float32, metres (finite or -inf; -inf must carry code 0).
-        code: (...) integer codes in [0, 256).
-
-    Returns:
-        (...) float32; ``packed.view(torch.int32) & 255`` is the code.
-
-    Examples:
-        >>> packed = pack_height_code(torch.tensor([-0.88, 1.62]), torch.tensor([2, 129]))
-        >>> (packed.view(torch.int32) & 255).tolist(), torch.allclose(packed, torch.tensor([-0.88, 1.62]))
-        ([2, 129], True)
-    """
-    bits = rel_height.view(torch.int32)
-    # Round to nearest at bit 8 (-inf stays as it is), then put the code in the freed byte.
-    rounded = torch.where(torch.isfinite(rel_height), (bits + 128) & ~255, bits)
-    return (rounded | code.to(torch.int32)).view(torch.float32)
-
-
-@dataclass(frozen=True)
-class _Tables:
-    """Per-camera constants on one device (k = sample, K of them plus a no-hit sentinel; c = column)."""
-
-    sample_cells: torch.Tensor  # (1, K+1, w) float32: d_k in cells; _FAR_CELLS past the column's range
-    row_gain: torch.Tensor  # (1, K, w) float32: -fy / (cos(alpha_c) d_k), rows per metre of height
-    front: torch.Tensor  # (1, K, w) float32: forward distance of the near edge of each sample, metres
-    inv_up: torch.Tensor  # (h_low, 1) float32: 1 / up_r of the rows below the horizon
-    ceil_gain: torch.Tensor  # (1, 1, w) float32: 1 / (cos(alpha_c) step), samples per forward metre
-    up: torch.Tensor  # (h,) float32: up_r, the ray's rise per unit forward distance of each row
-    column_angle: torch.Tensor  # (w,) float32: alpha_c, radians, positive to the left
-    in_range: torch.Tensor  # (w,) int64: samples within each column's range (the others are at _FAR_CELLS)
-    # sample_cells, row_gain and front as contiguous (3, w, K+1) float32, column by column: the CPU kernel
-    # walks one column's samples in order (1.4x faster than striding through the (K, w) tables).
-    by_column: torch.Tensor
-    row_shift: torch.Tensor  # () float32: cy + 0.5; floor(cy + 0.5 - x) = ceil(cy - 0.5 - x) off integers
-    column: torch.Tensor  # (1, 1, w) float32: c, the column index
-    width: torch.Tensor  # () float32: w, the image width
-    half: torch.Tensor  # () float32: -0.5, rounds a ceiling distance up to the next sample centre
-    flag_word: torch.Tensor  # () int64: DECOR_FLAG in each byte of a word
-    byte_offsets: torch.Tensor  # (8,) int64: 0..7, the bytes of a word
-
-
-@dataclass(frozen=True)
-class _Grids:
-    """Lookup grids of one :class:`SceneTensors`, each scene bordered by one ring of empty cells."""
-
-    source: tuple  # the scene tensors these grids were built from, with their version counters
-    cells: torch.Tensor  # (P*(H+2)*(W+2),) float32: height - mount_height, code packed in; -inf outside
-    decor_id: torch.Tensor  # (P*(H+2)*(W+2),) int32: row of ``decor`` of each decorated cell
-    decor: torch.Tensor  # (D, 3) float32: bottom (m), top (m) and class of each decorated cell
-    shape: tuple[int, int]  # (H+2, W+2): rows and columns of a bordered grid
-    width: torch.Tensor  # () float32: W+2
-    ceiling_rows: int  # top image rows whose ceiling can lie within range (lowest ceiling of the batch)
-
-
 class RayCaster:
     """Batched 2.5-D ray caster: ``(scenes, scene_idx, pose) -> (depth, semantic)``.
 
@@ -204,26 +142,26 @@ class RayCaster:
         # Hit indices live in the smallest integer type holding 0..K (K = no hit).
         self._hit_dtype = torch.uint8 if self.num_samples < 256 else torch.int16
         self._base = self._make_tables(left, up, cos_alpha, reach)
-        self._tables: dict[torch.device, _Tables] = {}
+        self._tables: dict[torch.device, CameraTables] = {}
         self._tables_for(torch.device(device))
-        self._grids: _Grids | None = None
+        self._grids: SceneGrids | None = None
         self._work: dict[torch.device, dict[str, torch.Tensor]] = {}
 
     # ------------------------------------------------------------------------------------ tables, grids
     def _make_tables(
         self, left: torch.Tensor, up: torch.Tensor, cos_alpha: torch.Tensor, reach: torch.Tensor
-    ) -> _Tables:
+    ) -> CameraTables:
         """The per-camera tables, computed in float64 on the CPU and stored in float32."""
         cam, step, k_max = self.camera, self.step, self.num_samples
         d = (torch.arange(k_max, dtype=torch.float64) + 0.5) * step  # (K,) metres
-        sample_cells = torch.where(d[:, None] <= reach[None, :], d[:, None] / self.resolution, _FAR_CELLS)
-        sentinel = torch.full((1, cam.image_width), _FAR_CELLS, dtype=torch.float64)
+        sample_cells = torch.where(d[:, None] <= reach[None, :], d[:, None] / self.resolution, FAR_CELLS)
+        sentinel = torch.full((1, cam.image_width), FAR_CELLS, dtype=torch.float64)
         # Sample 0 contains the camera's own cell: a camera inside a solid cell sees it half a step ahead.
         near_edge = torch.cat([d[:1], d[1:] - 0.5 * step])
         sample_cells = torch.cat([sample_cells, sentinel]).float()  # (K+1, w)
         row_gain = (-cam.fy / (cos_alpha[None, :] * d[:, None])).float()  # (K, w)
         front = (near_edge[:, None] * cos_alpha[None, :]).float()  # (K, w)
-        return _Tables(
+        return CameraTables(
             sample_cells=sample_cells[None],
             row_gain=row_gain[None],
             front=front[None],
@@ -241,14 +179,16 @@ class RayCaster:
             byte_offsets=torch.arange(8),
         )
 
-    def _tables_for(self, device: torch.device) -> _Tables:
+    def _tables_for(self, device: torch.device) -> CameraTables:
+        """The per-camera tables on ``device`` (copied there on first use)."""
         if device not in self._tables:
-            self._tables[device] = _Tables(**{f.name: getattr(self._base, f.name).to(device)
-                                              for f in fields(_Tables)})
+            self._tables[device] = CameraTables(**{f.name: getattr(self._base, f.name).to(device)
+                                              for f in fields(CameraTables)})
         return self._tables[device]
 
-    def _grids_for(self, scenes: SceneTensors) -> _Grids:
-        """Bordered, flattened lookup grids of ``scenes`` (cached while its tensors stay the same)."""
+    def _grids_for(self, scenes: SceneTensors) -> SceneGrids:
+        """Bordered, flattened lookup grids of ``scenes`` (cached while its tensors stay the same); a
+        ValueError if the caster cannot render them (resolution, size, wall height, classes)."""
         parts = (scenes.semantic, scenes.height, scenes.decor_class, scenes.decor_bottom, scenes.decor_top,
                  scenes.size, scenes.wall_height)
         source = tuple((t, t._version) for t in parts)
@@ -288,7 +228,7 @@ class RayCaster:
         decor = torch.stack([scenes.decor_bottom[decorated], scenes.decor_top[decorated],
                              scenes.decor_class[decorated].float()], dim=1)
         ceiling_rows = int((self._base.up > (min_wall - cam.mount_height) / cam.max_depth).sum())
-        self._grids = _Grids(source=source, cells=cells.view(-1), decor_id=decor_id.view(-1), decor=decor,
+        self._grids = SceneGrids(source=source, cells=cells.view(-1), decor_id=decor_id.view(-1), decor=decor,
                              shape=(h + 2, w + 2), width=torch.tensor(float(w + 2), device=dev),
                              ceiling_rows=ceiling_rows)
         return self._grids
@@ -340,19 +280,31 @@ class RayCaster:
         else:
             depth, semantic = self._check_out(out, n, dev)
         depth3 = depth.view(n, cam.image_height, cam.image_width)
+        args = (tables, grids, scenes, scene_idx, pose, depth3, semantic)
         if use_kernel(self.backend, dev):
-            self._render_kernel(scenes, scene_idx, pose, tables, grids, depth3, semantic)
-            return depth, semantic
-        block = n if self.block_envs is None or dev.type != "cpu" else self.block_envs
-        for i in range(0, n, block):
-            envs = slice(i, min(i + block, n))
-            self._render_block(scenes, scene_idx[envs], pose[envs], tables, grids, depth3[envs],
-                               semantic[envs])
+            from sea_torchrl.sim._render_kernel import render_kernel  # noqa: PLC0415 - numba loads slowly
+
+            render_kernel(self, *args)
+        else:
+            self._render_torch(*args)
         return depth, semantic
 
+    def _render_torch(
+        self, tables: CameraTables, grids: SceneGrids, scenes: SceneTensors, scene_idx: torch.Tensor,
+        pose: torch.Tensor, depth: torch.Tensor, semantic: torch.Tensor,
+    ) -> None:
+        """Render every env with torch ops (any device), in blocks of envs on a CPU, into ``depth`` (n, h, w)
+        float32 and ``semantic`` (n, h, w) uint8."""
+        n = pose.shape[0]
+        block = n if self.block_envs is None or pose.device.type != "cpu" else self.block_envs
+        for i in range(0, n, block):
+            envs = slice(i, min(i + block, n))
+            self._render_block(scenes, scene_idx[envs], pose[envs], tables, grids, depth[envs],
+                               semantic[envs])
+
     def _render_block(
-        self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor, tables: _Tables,
-        grids: _Grids, depth: torch.Tensor, semantic: torch.Tensor,
+        self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor, tables: CameraTables,
+        grids: SceneGrids, depth: torch.Tensor, semantic: torch.Tensor,
     ) -> None:
         """Render one block of envs into ``depth`` (n, h, w) and ``semantic`` (n, h, w)."""
         buf = self._buffers(pose.shape[0], pose.device)
@@ -365,34 +317,6 @@ class RayCaster:
         if grids.ceiling_rows:
             self._ceiling(scenes, scene_idx, tables, grids, buf, depth, labels)
         semantic.copy_(labels)
-
-    def _render_kernel(
-        self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor, tables: _Tables,
-        grids: _Grids, depth: torch.Tensor, semantic: torch.Tensor,
-    ) -> None:
-        """Render every env with the compiled column loop (CPU), into ``depth`` and ``semantic`` (n, h, w)."""
-        from sea_torchrl.sim.render_kernel import render_columns  # noqa: PLC0415 - numba loads slowly
-
-        hp, wp = grids.shape
-        phi = pose[:, 2:3] + tables.column_angle
-        start = pose[:, :2] / self.resolution + 1.0
-        rise = scenes.wall_height[scene_idx] - self.camera.mount_height
-        # Forward distance to the ceiling plane of each ceiling row, as _ceiling divides it (once per call,
-        # not once per pixel in the kernel).
-        ceiling_depth = rise[:, None] / tables.up[: grids.ceiling_rows]
-        low = tables.inv_up.shape[0]
-        kernel_threads()
-        render_columns(
-            grids.cells.numpy(), grids.cells.view(torch.int32).numpy(), grids.decor_id.numpy(),
-            grids.decor.numpy(), hp, wp, start[:, 1].numpy(), start[:, 0].numpy(),
-            torch.sin(phi).numpy(), torch.cos(phi).numpy(), (scene_idx * (hp * wp)).numpy(),
-            ceiling_depth.numpy(), tables.by_column[0].numpy(), tables.by_column[1].numpy(),
-            tables.by_column[2].numpy(), tables.in_range.numpy(), tables.up.numpy(),
-            self.camera.image_height - low,
-            tables.inv_up[:, 0].numpy(), np.float32(tables.row_shift), tables.ceil_gain[0, 0].numpy(),
-            grids.ceiling_rows, np.float32(self.camera.mount_height), np.float32(HEIGHT_TOLERANCE),
-            depth.numpy(), semantic.numpy(),
-        )
 
     def _check_inputs(self, scenes: SceneTensors, scene_idx: torch.Tensor, pose: torch.Tensor) -> int:
         if not isinstance(scenes, SceneTensors):
@@ -434,7 +358,7 @@ class RayCaster:
     # Each stage writes into the block's buffers with in-place / out= ops: on a CPU the render is bound by
     # memory traffic, and fresh allocations of several MB each cost page faults.
     def _sample_columns(
-        self, scene_idx: torch.Tensor, pose: torch.Tensor, tables: _Tables, grids: _Grids,
+        self, scene_idx: torch.Tensor, pose: torch.Tensor, tables: CameraTables, grids: SceneGrids,
         buf: dict[str, torch.Tensor],
     ) -> None:
         """Every ray sample's cell (``buf['cell']``) and packed height and code (``buf['sample']``)."""
@@ -456,7 +380,7 @@ class RayCaster:
         # The last sample is the no-hit sentinel: depth 0, code 0 (-0.0, so that times 1/up < 0 it is +0.0).
         buf["sample"][:, -1] = -0.0
 
-    def _first_hits(self, tables: _Tables, buf: dict[str, torch.Tensor]) -> None:
+    def _first_hits(self, tables: CameraTables, buf: dict[str, torch.Tensor]) -> None:
         """Index of the first sample each pixel hits (``K`` = none), as (n, h, w) ``buf['scan']`` and as a
         flat index into the (n, K+1, w) sample tables in ``buf['flat']``."""
         k_max, h, w = self.num_samples, self.camera.image_height, self.camera.image_width
@@ -489,7 +413,7 @@ class RayCaster:
         torch.add(buf["base"], flat, alpha=w, out=flat)
 
     def _shade(
-        self, tables: _Tables, buf: dict[str, torch.Tensor], depth: torch.Tensor, labels: torch.Tensor
+        self, tables: CameraTables, buf: dict[str, torch.Tensor], depth: torch.Tensor, labels: torch.Tensor
     ) -> None:
         """Depth and class code of every pixel's hit, into ``depth`` (n, h, w) and ``labels`` (n, h, w)."""
         k_max = self.num_samples
@@ -512,7 +436,7 @@ class RayCaster:
         labels.copy_(pixel.view(torch.int32))
 
     def _decorate(
-        self, tables: _Tables, grids: _Grids, buf: dict[str, torch.Tensor], depth: torch.Tensor,
+        self, tables: CameraTables, grids: SceneGrids, buf: dict[str, torch.Tensor], depth: torch.Tensor,
         labels: torch.Tensor,
     ) -> None:
         """Resolve the flagged labels: the decoration's class inside its band of heights, the cell's class
@@ -540,7 +464,7 @@ class RayCaster:
         words.view(-1).index_copy_(0, slot, torch.where(code >= DECOR_FLAG, resolved, code))
 
     def _ceiling(
-        self, scenes: SceneTensors, scene_idx: torch.Tensor, tables: _Tables, grids: _Grids,
+        self, scenes: SceneTensors, scene_idx: torch.Tensor, tables: CameraTables, grids: SceneGrids,
         buf: dict[str, torch.Tensor], depth: torch.Tensor, labels: torch.Tensor,
     ) -> None:
         """Class ``ceiling`` and its depth where an upward ray meets the ceiling plane over an interior cell

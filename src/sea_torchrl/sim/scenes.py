@@ -51,6 +51,9 @@ SPLIT_SEEDS: dict[str, range] = {
     "val": range(100_000, 101_000),
     "test": range(101_000, 102_000),
 }
+#: How an env picks each reset's scene from its pool: ``random`` (a seeded draw per reset) or ``cycle`` (a
+#: fixed walk through the pool, for evaluation).
+SCENE_ORDERS: tuple[str, ...] = ("random", "cycle")
 
 
 # ------------------------------------------------------------------------------------------------- house
@@ -224,4 +227,5 @@ def load_split(
     return scenes
 
 
-__all__ = ["GENERATOR_VERSION", "SPLIT_SEEDS", "HouseSpec", "generate_house", "load_split", "split_scene"]
+__all__ = ["GENERATOR_VERSION", "SPLIT_SEEDS", "SCENE_ORDERS", "HouseSpec", "generate_house", "load_split",
+           "split_scene"]

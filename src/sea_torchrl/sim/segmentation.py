@@ -36,10 +36,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-import numpy as np
 import torch
 
-from sea_torchrl.backend import kernel_threads, use_kernel
+from sea_torchrl.backend import check_backend, use_kernel
 from sea_torchrl.categories import CLASS_INDEX, NUM_CLASSES
 
 #: Groups of classes a segmenter mistakes for one another (one class may sit in several groups; a confused
@@ -156,6 +155,7 @@ def corrupt_observation(
     generator: torch.Generator,
     max_depth: float | None = None,
     backend: str = "auto",
+    mt_kernel: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Segmenter-like noise on a batch of rendered frames (see :class:`SegmentationNoise`).
 
@@ -171,10 +171,10 @@ def corrupt_observation(
         generator: the source of all randomness, on the inputs' device.
         max_depth: if given, noisy depths beyond it (metres) read 0, as out-of-range readings do.
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the per-pixel label work with torch ops
-            or, on a CPU, in the compiled :func:`~sea_torchrl.sim.segmentation_kernel.corrupt_labels`,
-            and the boundary bleed's random bytes from torch's ``random_`` or, on a CPU, torch's
-            generator reproduced by :mod:`~sea_torchrl.sim.torch_random_kernel` (the same draws, the
-            same labels, the same generator state).
+            or, on a CPU, in one compiled loop (the same labels).
+        mt_kernel: draw the boundary bleed's random bytes, on a CPU and unless ``backend`` is ``torch``,
+            with the compiled copy of torch's Mersenne Twister (see :func:`random_words`; the same bytes
+            and generator state, faster).
 
     Returns:
         ``(depth, semantic)`` of the input shapes and dtypes.
@@ -192,7 +192,7 @@ def corrupt_observation(
         raise ValueError(f"max_depth must be None or > 0 metres; got {max_depth}")
     if noise.depth_noise_std > 0:
         depth = _noisy_depth(depth, noise.depth_noise_std, generator, max_depth)
-    labels = _corrupt_labels(semantic, noise, generator, backend)
+    labels = _corrupt_labels(semantic, noise, generator, backend, mt_kernel)
     if noise.flip_prob > 0 or noise.missing_prob > 0:
         if labels is semantic:  # the pixel knobs write in place: never into the caller's tensor
             labels = semantic.clone()
@@ -207,7 +207,8 @@ def corrupt_observation(
 
 
 def _corrupt_labels(
-    semantic: torch.Tensor, noise: SegmentationNoise, generator: torch.Generator, backend: str
+    semantic: torch.Tensor, noise: SegmentationNoise, generator: torch.Generator, backend: str,
+    mt_kernel: bool,
 ) -> torch.Tensor:
     """Region misreads, then confusions, then boundary bleed: draws first (in that order, from the one
     generator), then the per-pixel work with torch ops or, on a CPU, in the compiled kernel."""
@@ -218,30 +219,26 @@ def _corrupt_labels(
     if noise.confusion_prob > 0:
         confusion = _draw_confusion(n, noise.confusion_prob, generator, semantic.device)
     if noise.boundary_prob > 0:
-        bleed = _draw_bleed(semantic, noise.boundary_prob, generator, backend)
+        bleed = _draw_bleed(semantic, noise.boundary_prob, generator, backend, mt_kernel)
     if regions is None and confusion is None and bleed is None:
         return semantic
-    if use_kernel(backend, semantic.device):
-        from sea_torchrl.sim.segmentation_kernel import corrupt_labels  # noqa: PLC0415 - numba loads slowly
+    args = (semantic, regions, confusion, bleed, noise.region_size)
+    if not use_kernel(backend, semantic.device):
+        return _corrupt_labels_torch(*args)
+    from sea_torchrl.sim._segmentation_kernel import corrupt_labels_kernel  # noqa: PLC0415 - numba loads slowly
 
-        kernel_threads()
-        # Stand-ins for the inputs of switched-off stages (the kernel never reads them).
-        empty, none = torch.zeros((1, 1, 1), dtype=torch.uint8), torch.zeros((1, 2), dtype=torch.int64)
-        offset, tile = regions if regions is not None else (none, empty)
-        side, coins, threshold = bleed if bleed is not None else (none[0], empty, 0)
-        use_bleed = threshold > 0  # below 1/512 no pixel bleeds (the draws are made all the same)
-        if use_bleed and coins is None:  # every pixel bleeds: any byte is at most 255
-            coins = torch.zeros_like(semantic)
-        relabel = confusion if confusion is not None else empty[0]
-        out = torch.empty_like(semantic)
-        scratch = torch.empty_like(semantic) if use_bleed else empty
-        corrupt_labels(semantic.numpy(), tile.numpy(), offset.numpy(), noise.region_size, relabel.numpy(),
-                       side.numpy(), coins.numpy(), np.uint8(max(threshold, 1) - 1), regions is not None,
-                       confusion is not None, use_bleed, scratch.numpy(), out.numpy())
-        return out
+    return corrupt_labels_kernel(*args)
+
+
+def _corrupt_labels_torch(
+    semantic: torch.Tensor, regions: tuple[torch.Tensor, torch.Tensor] | None, confusion: torch.Tensor | None,
+    bleed: tuple[torch.Tensor, torch.Tensor | None, int] | None, region_size: int,
+) -> torch.Tensor:
+    """The noisy labels of ``semantic`` (n, h, w) uint8 with torch ops (any device), from the draws of
+    :func:`_draw_regions`, :func:`_draw_confusion` and :func:`_draw_bleed` (None: the stage is off)."""
     labels = semantic
     if regions is not None:
-        labels = _misread_regions(labels, *regions, noise.region_size)
+        labels = _misread_regions(labels, *regions, region_size)
     if confusion is not None:
         labels = _confuse(labels, confusion)
     if bleed is not None:
@@ -381,63 +378,67 @@ def _misread_regions(
 
 
 def _draw_bleed(
-    semantic: torch.Tensor, p: float, generator: torch.Generator, backend: str = "auto"
+    semantic: torch.Tensor, p: float, generator: torch.Generator, backend: str, mt_kernel: bool
 ) -> tuple[torch.Tensor, torch.Tensor | None, int]:
     """Per frame one direction (n,) int64 (0 from the left, 1 right, 2 above, 3 below), one random byte per
     pixel (n, h, w) uint8 (None when every pixel bleeds) and the threshold (p in steps of 1/256) below
-    which a pixel takes its neighbour's label. ``backend`` picks how :func:`random_words` draws the bytes
-    (the same bytes either way)."""
+    which a pixel takes its neighbour's label. ``backend`` and ``mt_kernel`` pick how :func:`random_words`
+    draws the bytes (the same bytes either way)."""
     n, h, w = semantic.shape
-    dev = semantic.device
-    side = torch.randint(4, (n,), generator=generator, device=dev)
+    side = torch.randint(4, (n,), generator=generator, device=semantic.device)
     threshold = round(p * 256)
     if threshold >= 256:
         return side, None, 256
     # Random bytes drawn as int64 words (8 pixels per generator call).
-    words = random_words(-(-semantic.numel() // 8), generator, dev, backend)
+    words = random_words(-(-semantic.numel() // 8), generator, backend, mt_kernel)
     return side, words.view(torch.uint8)[: semantic.numel()].view(n, h, w), threshold
 
 
 def random_words(
-    count: int, generator: torch.Generator, device: torch.device, backend: str = "auto"
+    count: int, generator: torch.Generator, backend: str = "auto", mt_kernel: bool = False
 ) -> torch.Tensor:
-    """(count,) int64 ``torch.empty(count).random_(-2**63, 2**63 - 1, generator=generator)``: one 64-bit
-    draw per word, and the generator left in the state that call leaves.
+    """(count,) int64 ``torch.empty(count).random_(-2**63, 2**63 - 1, generator=generator)`` on the
+    generator's device: one 64-bit draw per word, and the generator left in the state that call leaves.
 
-    On a CPU, unless ``backend`` is ``"torch"``, the words come from
-    :func:`~sea_torchrl.sim.torch_random_kernel.int64_words`, torch's Mersenne Twister run in a compiled
-    loop on the generator's state (3-4x faster than torch's serial per-word loop); it is used only once a
-    self-check has found it reproduces this torch's generator (else a warning, and the torch path).
+    On a CPU the words are drawn from the full 64-bit range, which is faster: for a from-to range torch
+    takes every draw modulo the range (2**64 - 1 here), which costs more than the draw. Both consume one
+    64-bit number per word, so the generator ends in the same state, and the words differ only in their top
+    bit, except the draw 2**64 - 1, mapped back. Other devices run the from-to call.
 
-    The torch path on a CPU draws the same words faster from the full 64-bit range: for a from-to range
-    torch takes every draw modulo the range (2**64 - 1 here), which costs more than the draw, and the full
-    range skips it. Both consume one 64-bit number per word, so the generator ends in the same state, and
-    the words differ only in their top bit, except the draw 2**64 - 1, mapped back. Other devices run the
-    from-to call.
+    With ``mt_kernel`` (on a CPU, unless ``backend`` is ``torch``) the words come from a compiled copy of
+    torch's Mersenne Twister run on the generator's state (``sim/_torch_random_kernel.py``), 3-4x faster
+    than torch's serial per-word loop. It reads and writes ATen's private state layout, so it checks itself
+    against torch once per process and falls back to torch's call (one warning) if it does not reproduce it.
 
     Args:
         count: number of words, >= 0.
-        generator: the source of randomness, on ``device``.
-        device: where the words go.
-        backend: one of :data:`~sea_torchrl.backend.BACKENDS` (the same words on every one).
+        generator: the source of randomness; the words lie on its device.
+        backend: one of :data:`~sea_torchrl.backend.BACKENDS`.
+        mt_kernel: allow the compiled Mersenne Twister (the same words either way).
 
     Examples:
-        >>> a, b = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
-        >>> fast = random_words(1000, a, torch.device("cpu"))
-        >>> torch.equal(fast, torch.empty(1000, dtype=torch.int64).random_(-2**63, 2**63 - 1, generator=b))
+        >>> a, b, c = (torch.Generator().manual_seed(3) for _ in range(3))
+        >>> words = random_words(1000, a)
+        >>> torch.equal(words, torch.empty(1000, dtype=torch.int64).random_(-2**63, 2**63 - 1, generator=b))
         True
-        >>> torch.equal(a.get_state(), b.get_state())
-        True
+        >>> fast = random_words(1000, c, mt_kernel=True)  # the compiled Mersenne Twister
+        >>> torch.equal(fast, words), torch.equal(a.get_state(), c.get_state())
+        (True, True)
     """
-    if use_kernel(backend, device):
-        from sea_torchrl.sim import torch_random_kernel  # noqa: PLC0415 - numba loads slowly
+    check_backend(backend)
+    if mt_kernel and use_kernel(backend, generator.device):
+        from sea_torchrl.sim import _torch_random_kernel as mt  # noqa: PLC0415 - numba loads slowly
 
-        if torch_random_kernel.available():
-            words = torch_random_kernel.int64_words(count, generator)
-            if words is not None:  # None: a generator state it does not know (nothing drawn)
-                return words
-    words = torch.empty(count, dtype=torch.int64, device=device)
-    if device.type != "cpu":
+        words = mt.int64_words(count, generator) if mt.available() else None
+        if words is not None:  # None: a generator state it does not know (nothing drawn)
+            return words
+    return _random_words_torch(count, generator)
+
+
+def _random_words_torch(count: int, generator: torch.Generator) -> torch.Tensor:
+    """:func:`random_words` with torch's own generator calls."""
+    words = torch.empty(count, dtype=torch.int64, device=generator.device)
+    if generator.device.type != "cpu":
         return words.random_(-(2**63), 2**63 - 1, generator=generator)
     words.random_(-(2**63), None, generator=generator).bitwise_xor_(-(2**63))
     return words.masked_fill_(words == 2**63 - 1, -(2**63))

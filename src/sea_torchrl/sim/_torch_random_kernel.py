@@ -1,14 +1,13 @@
 """torch's CPU Mersenne Twister, reproduced: the words of ``random_(-2**63, 2**63 - 1)``, several times
-faster.
+faster; the kernel twin of ``segmentation._random_words_torch`` (``sim.random_words`` in
+:data:`sea_torchrl.twins.TWINS`), opt-in (``mt_kernel``, off by default).
 
-The boundary bleed of :mod:`sea_torchrl.sim.segmentation` draws one random byte per pixel, as int64 words
-(131,072 words per step at 64 envs of 128 x 128 pixels). torch's CPU ``random_`` fills a tensor with a
-serial per-element loop that calls the generator's MT19937 engine twice per word (each call a branch on
-the block counter, a load and the tempering), with the from-to arithmetic on top; at that size it costs
-about 1 ms of a 13 ms env step. The generator's whole state is readable and writable
-(``torch.Generator.get_state`` / ``set_state``), so this module runs the same MT19937 in a compiled loop
-that twists a 624-word block, then tempers the block straight into its place in the output (no branch
-per number): the same words, and the generator left in the same state, as torch's call.
+The boundary bleed of :mod:`sea_torchrl.sim.segmentation` draws one random byte per pixel, as int64 words.
+torch's CPU ``random_`` fills a tensor with a serial per-element loop that calls the generator's MT19937
+engine twice per word. The generator's whole state is readable and writable (``torch.Generator.get_state``
+/ ``set_state``), so :func:`int64_words` runs the same MT19937 in a compiled loop that twists a 624-word
+block, then tempers the block straight into its place in the output (no branch per number): the same
+words, and the generator left in the same state, as torch's call (``docs/rendering.md`` has the timings).
 
 The state's byte layout is torch-internal (``CPUGeneratorImplState`` in ATen, little-endian):
 
@@ -25,7 +24,7 @@ bytes      content
 
 Since a torch release could change it, :func:`available` checks once per process that this kernel
 reproduces torch on probe generators before :func:`~sea_torchrl.sim.segmentation.random_words` relies on
-it, and falls back to torch's call (with one warning) if not.
+it; if not, ``random_words`` uses torch's call (with one warning).
 """
 
 from __future__ import annotations
