@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from sea_torchrl.mapping.confidence_fusion import (
+from sea_torchrl.mapping import (
     completed_map,
     dequantize_confidence,
     fuse_confidence,

@@ -6,12 +6,14 @@ import pytest
 import torch
 
 from sea_torchrl.categories import FLOOR, WALL
-from sea_torchrl.mapping.metrics import (
+from sea_torchrl.mapping import (
     accurate_semantic_coverage,
     coverage_area,
+    coverage_deltas,
     ground_truth_in_map_frame,
     snap_origin,
 )
+from tests.twin_cases import CASES
 
 # A 4 x 5 ground truth and two maps of it, rows listed south to north (row 0 = smallest y).
 GT = torch.tensor(
@@ -126,39 +128,17 @@ def test_origin_must_be_snapped():
     assert gt[0].nonzero().tolist() == [[0, 0], [1, 2]]
 
 
-def test_kernel_counts_coverage_deltas_as_the_torch_ops():
-    # Noisy house frames fused into maps that already hold labels, windows crossing the map border (cells
-    # listed twice): both backends count the same cells, at 1 and 2 threads, and keep torch's thread count.
-    from sea_torchrl.camera import Camera
-    from sea_torchrl.mapping.metrics import coverage_deltas
-    from sea_torchrl.mapping.projection import fuse_window, project_frame
-    from sea_torchrl.sim.env import IndoorExplorationEnv
-    from sea_torchrl.sim.scenes import load_split
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_coverage_deltas_twin_cases_count_new_cells(seed):
+    # The walk's inputs (tests/twin_cases.py) count real gains, so its identity means something.
+    args, _, _ = CASES["mapping.coverage_deltas"](seed)
+    known, _ = coverage_deltas(*args, backend="torch")
+    assert (known > 0).any()
 
-    scenes = load_split("train", 2)
-    res = scenes[0].resolution
-    env = IndoorExplorationEnv(scenes, num_envs=4, seed=2)
-    td, gen = env.reset(), torch.Generator().manual_seed(4)
-    origin = torch.floor(td["pose"][:, :2] / res - 60) * res  # a 160-cell map around each start
-    truth = ground_truth_in_map_frame(env.scenes.semantic[env.scene_idx], origin, res, 160,
-                                      sizes=env.scenes.size[env.scene_idx])
-    maps = [torch.zeros(4, 160, 160, dtype=dtype) for dtype in (torch.uint8, torch.bool, torch.bool)]
-    threads = torch.get_num_threads()
-    try:
-        for step in range(4):
-            td = env.step(td.set("action", torch.randint(3, (4,), generator=gen)))["next"]
-            frame = project_frame(td["depth"], td["semantic"], td["pose"], Camera(), res, origin)
-            fused = fuse_window(*maps, frame)
-            expected = coverage_deltas(fused, truth, frame.corner, frame.size, backend="torch")
-            torch.set_num_threads(1 + step % 2)
-            got = coverage_deltas(fused, truth, frame.corner, frame.size, backend="kernel")
-            assert torch.get_num_threads() == 1 + step % 2
-            assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
-            assert (expected[0] > 0).any()
-    finally:
-        torch.set_num_threads(threads)
+
+def test_coverage_deltas_refuses_lists_out_of_env_order_and_names_a_bad_backend():
+    fused, truth, corner, window, _ = CASES["mapping.coverage_deltas"](1)[0]
     with pytest.raises(ValueError, match="env order"):
-        coverage_deltas(fused._replace(target=fused.target.flip(0)), truth, frame.corner, frame.size,
-                        backend="kernel")
+        coverage_deltas(fused._replace(target=fused.target.flip(0)), truth, corner, window, backend="kernel")
     with pytest.raises(ValueError, match="'numpy'"):
-        coverage_deltas(fused, truth, frame.corner, frame.size, backend="numpy")
+        coverage_deltas(fused, truth, corner, window, backend="numpy")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import pytest
@@ -11,26 +12,32 @@ import torch.nn.functional as F
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import CLASS_INDEX, FLOOR, WALL
 from sea_torchrl.geometry import world_to_cell
-from sea_torchrl.mapping.projection import (
+from sea_torchrl.mapping import (
     HEIGHT_LEVELS,
     SURFACE_NUDGE_CELLS,
     FrameProjection,
     HeightBands,
+    blind_floor_distance,
     camera_to_world,
     crop_at,
     depth_to_camera_points,
     fuse_window,
     local_crop,
+    mark_near_floor,
+    near_floor_cells,
     project_frame,
     window_size,
 )
+from sea_torchrl.mapping._crop_kernel import crop_at_kernel
+from sea_torchrl.twins import TWINS
+from tests.test_twins import assert_identical
+from tests.twin_cases import CASES
 
 CAM = Camera()  # 128 x 128, 79 deg, 0.88 m, 5 m
 FX = CAM.fx  # 77.638 px
 # 4 x 4, 90 deg: fx = 2, rays left = (1.5 - col) / 2, up = (1.5 - row) / 2: 0.75, 0.25, -0.25, -0.75.
 SMALL = Camera(image_width=4, image_height=4, hfov_deg=90.0, max_depth=3.0)
 TABLE, CHAIR = CLASS_INDEX["table"], CLASS_INDEX["chair"]
-RES_KERNEL = 0.0375  # the paper's cells, those of generated houses
 
 
 def frame_of(
@@ -467,8 +474,6 @@ def test_crop_at_respects_padded_sizes():
 
 
 def test_near_floor_cells_stop_at_the_first_obstacle_of_each_column():
-    from sea_torchrl.mapping.projection import blind_floor_distance, near_floor_cells
-
     # The lowest row of the left half hits an obstacle 0.6 m ahead; the right half sees the floor at the blind
     # distance.
     depth = torch.zeros(1, 1, 128, 128)
@@ -488,101 +493,62 @@ def test_near_floor_cells_stop_at_the_first_obstacle_of_each_column():
     assert abs(reach - CAM.mount_height / ((CAM.image_height - 0.5 - CAM.cy) / CAM.fy)) < 1e-9
 
 
-# --- the CPU kernels against the torch ops ------------------------------------------------------------------
+# --- the CPU kernels (their bit identity: tests/test_twins.py walks sea_torchrl.twins.TWINS) ---------------
+
+MAPPING_TWINS = [twin for twin in TWINS if twin.name.startswith("mapping.")]
 
 
-@pytest.fixture(scope="module")
-def house_frames():
-    """30 noisy frames (default depth and label noise) of 6 agents at 5 poses each in generated houses."""
-    from sea_torchrl.sim.env import IndoorExplorationEnv
-    from sea_torchrl.sim.scenes import load_split
-
-    env = IndoorExplorationEnv(load_split("train", 2), num_envs=6, seed=3)
-    td, gen, frames = env.reset(), torch.Generator().manual_seed(0), []
-    for _ in range(5):
-        td = env.step(td.set("action", torch.randint(3, (6,), generator=gen)))["next"]
-        frames.append(td.select("depth", "semantic", "pose").clone())
-    return torch.cat(frames)
-
-
-def kernel_threads_agree(fn):
-    """``fn(backend)`` gives equal results with the torch ops and with the kernel at 1 and 2 threads, and the
-    kernel leaves torch's thread count as it was; returns the torch result."""
-    expected = fn("torch")
+@pytest.mark.parametrize("twin", MAPPING_TWINS, ids=lambda twin: twin.name)
+def test_kernels_agree_at_one_and_two_threads_and_keep_torchs_count(twin):
+    args, kwargs, outputs = CASES[twin.name](1)  # N = 30 frames
+    a, k = copy.deepcopy(args), copy.deepcopy(kwargs)
+    expected = outputs(twin.torch_impl(*a, **k), a, k)
     threads = torch.get_num_threads()
     try:
         for count in (1, 2):
             torch.set_num_threads(count)
-            got = fn("kernel")
+            a, k = copy.deepcopy(args), copy.deepcopy(kwargs)
+            got = outputs(twin.kernel_impl(*a, **k), a, k)
             assert torch.get_num_threads() == count
-            for a, b in zip(got, expected, strict=True):
-                assert a.dtype == b.dtype and torch.equal(a, b)
+            assert_identical(got, expected)
     finally:
         torch.set_num_threads(threads)
-    return expected
 
 
-@pytest.mark.parametrize("envs", [slice(0, 1), slice(None)])  # N = 1 and N = 30
-def test_kernel_projects_and_fuses_house_frames_as_the_torch_ops(house_frames, envs):
-    frames = house_frames[envs]
-    depth, semantic, pose = frames["depth"], frames["semantic"], frames["pose"]
-    n = depth.shape[0]
-    # Map corners 1.5 m south-west of the agents on a 6 m map: windows (13 m) cross every border.
-    origin = torch.floor(pose[:, :2] / RES_KERNEL - 40) * RES_KERNEL
-    gen = torch.Generator().manual_seed(1)
-    maps = (torch.randint(0, 41, (n, 160, 160), generator=gen, dtype=torch.uint8),
-            torch.rand(n, 160, 160, generator=gen) < 0.2, torch.rand(n, 160, 160, generator=gen) < 0.4)
-
-    def step(backend):
-        frame = project_frame(depth, semantic, pose, CAM, RES_KERNEL, origin, backend=backend)
-        fused_maps = [m.clone() for m in maps]
-        fused = fuse_window(*fused_maps, frame, backend=backend)
-        return frame.cells, frame.keys, frame.corner, *fused, *fused_maps
-
-    cells, keys, *_, target, _, _, labels, _, _ = kernel_threads_agree(step)
-    assert len(cells) > 500 * n and len(target) < len(cells)  # windows crossed the borders
-    assert (keys >= (HEIGHT_LEVELS << 6)).any() and (n == 1 or (keys < (HEIGHT_LEVELS << 6)).any())  # bands
-    assert not torch.equal(labels, maps[0])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fusion_twin_cases_reach_both_bands_and_cross_the_border_or_stay_on_the_map(seed):
+    # What the walk's inputs must exercise for its identity to mean something (N = 1, 4, 8 or 30 frames).
+    *maps, frame = CASES["mapping.fuse_window"](seed)[0]
+    n = frame.corner.shape[0]
+    fused_maps = [m.clone() for m in maps]
+    target = fuse_window(*fused_maps, frame, backend="torch").target
+    assert len(frame.cells) > 500 * n
+    obstacle = frame.keys >= (HEIGHT_LEVELS << 6)
+    assert obstacle.any() and (n == 1 or not obstacle.all())  # both bands
+    assert not torch.equal(fused_maps[0], maps[0])
+    if maps[0].shape[-1] == 1280:
+        assert len(target) == len(frame.cells)  # every window on its map
+    else:
+        assert len(target) < len(frame.cells)  # windows crossed the border
 
 
-def test_kernel_fuses_frames_on_the_map_as_the_torch_ops(house_frames):
-    depth, semantic, pose = house_frames["depth"], house_frames["semantic"], house_frames["pose"]
-    origin = torch.floor(pose[:, :2] / RES_KERNEL - 640) * RES_KERNEL  # the paper's 1280-cell map, centred
-    frame = project_frame(depth, semantic, pose, CAM, RES_KERNEL, origin, backend="torch")
-    maps = [torch.zeros(30, 1280, 1280, dtype=dtype) for dtype in (torch.uint8, torch.bool, torch.bool)]
-
-    def fuse(backend):
-        fused_maps = [m.clone() for m in maps]
-        return *fuse_window(*fused_maps, frame, backend=backend), *fused_maps
-
-    target = kernel_threads_agree(fuse)[0]
-    assert len(target) == len(frame.cells)
-
-
-def test_kernel_marks_the_near_floor_as_the_torch_ops(house_frames):
-    from sea_torchrl.mapping.projection import blind_floor_distance, mark_near_floor
-
-    depth, pose = house_frames["depth"], house_frames["pose"]
-    # Agents 0.5 m from the map's south-west corner: some samples fall off the map.
-    origin = torch.floor(pose[:, :2] / RES_KERNEL - 13) * RES_KERNEL
-    envs = torch.arange(30).flip(0)[::3]  # some envs, into some maps, in another order
-
-    def mark(backend):
-        explored = torch.rand(40, 64, 64, generator=torch.Generator().manual_seed(2)) < 0.1
-        mark_near_floor(explored, depth[envs], pose[envs], CAM, RES_KERNEL, origin[envs],
-                        blind_floor_distance(CAM), envs, backend=backend)
-        return (explored,)
-
-    (explored,) = kernel_threads_agree(mark)
-    assert explored[envs].sum() > explored[envs - 2].sum() + 1000  # the marked maps gained cells
+def test_near_floor_twin_case_marks_its_maps():
+    (explored, depth, pose, camera, res, origin, reach, envs), _, _ = CASES["mapping.mark_near_floor"](0)
+    before = explored.clone()
+    mark_near_floor(explored, depth, pose, camera, res, origin, reach, envs, backend="torch")
+    others = torch.ones(40, dtype=torch.bool)
+    others[envs] = False
+    assert explored[envs].sum() > before[envs].sum() + 1000  # the marked maps gained cells
+    assert torch.equal(explored[others], before[others])
 
 
 @pytest.mark.parametrize("dtype", [torch.uint8, torch.bool])
-def test_kernel_crops_as_the_torch_ops(dtype):
+def test_kernel_crops_leaving_the_grid_fall_back_to_the_gather(dtype):
     full = (torch.rand(3, 40, 50, generator=torch.Generator().manual_seed(3)) * 40).to(dtype)
-    for corner in ([[0, 0], [30, 40], [12, 7]], [[-1, 0], [30, 40], [12, 7]]):  # inside; one across
-        corner = torch.tensor(corner)
-        kernel_threads_agree(lambda backend, c=corner: (crop_at(full, c, (10, 10), backend=backend),))
+    corner = torch.tensor([[-1, 0], [30, 40], [12, 7]])
+    assert crop_at_kernel(full, corner, (10, 10)) is None
+    assert torch.equal(crop_at(full, corner, (10, 10), backend="kernel"),
+                       crop_at(full, corner, (10, 10), backend="torch"))
 
 
 def test_a_bad_backend_is_named():

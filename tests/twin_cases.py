@@ -8,6 +8,7 @@ of the input, so in-place stages see identical starting buffers.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import replace
@@ -117,6 +118,112 @@ CASES["sim.render"] = _render
 CASES["sim.corrupt_labels"] = _corrupt_labels
 CASES["sim.random_words"] = _random_words
 # --- mapping
+@functools.cache
+def _house_frames():
+    """30 noisy frames (default depth and label noise) of 6 agents at 5 poses each in generated houses, with
+    the ground truth of each agent's scene: (depth, semantic, pose, scene semantic, scene size)."""
+    from sea_torchrl.sim.env import IndoorExplorationEnv  # noqa: PLC0415
+    from sea_torchrl.sim.scenes import load_split  # noqa: PLC0415
+
+    env = IndoorExplorationEnv(load_split("train", 2), num_envs=6, seed=3)
+    td, gen, frames = env.reset(), torch.Generator().manual_seed(0), []
+    for _ in range(5):
+        td = env.step(td.set("action", torch.randint(3, (6,), generator=gen)))["next"]
+        frames.append(td.select("depth", "semantic", "pose").clone())
+    frames, scene = torch.cat(frames), env.scene_idx.repeat(5)
+    truth, size = env.scenes.semantic[scene], env.scenes.size[scene]
+    return frames["depth"], frames["semantic"], frames["pose"], truth, size
+
+
+def _mapping_frames(seed: int, steps_back: int = 0):
+    """House frames by seed: one env (seed 0 mod 3), all 30, or 7 of them with a few pixels' depth made
+    negative, NaN or beyond range; map origins 1.5 m south-west of the agents (windows cross every border of
+    a 6 m map). ``steps_back``: the same agents' frames that many steps earlier (cyclically)."""
+    from sea_torchrl.camera import Camera  # noqa: PLC0415
+
+    depth, semantic, pose, truth, size = _house_frames()
+    envs = (torch.arange(1), torch.arange(30), torch.arange(30)[seed % 5 :: 4])[seed % 3]
+    envs = (envs - 6 * steps_back) % 30  # 6 agents per step
+    depth, semantic, pose = depth[envs].clone(), semantic[envs], pose[envs]
+    if seed % 3 == 2:
+        g = torch.Generator().manual_seed(seed)
+        odd = torch.rand(depth.shape, generator=g)
+        depth[odd < 0.01], depth[odd > 0.99], depth[(odd > 0.5) & (odd < 0.51)] = -1.0, math.nan, 9.0
+    res = 0.0375
+    origin = torch.floor(pose[:, :2] / res - 40) * res
+    return depth, semantic, pose, Camera(), res, origin, truth[envs], size[envs]
+
+
+def _project_frame(seed: int):
+    from sea_torchrl.mapping import HeightBands  # noqa: PLC0415
+
+    depth, semantic, pose, camera, res, origin, _, _ = _mapping_frames(seed)
+    return (depth, semantic[:, None], pose, camera, res, origin, HeightBands()), {}, returned
+
+
+def _fuse_inputs(seed: int):
+    """A projected frame and the maps it goes into: random labelled 160-cell maps (windows across the border),
+    or on seed 1 zero 1280-cell maps centred on 4 agents (every window on its map)."""
+    from sea_torchrl.mapping import project_frame  # noqa: PLC0415
+
+    depth, semantic, pose, camera, res, origin, _, _ = _mapping_frames(seed)
+    f = 160
+    if seed % 3 == 1:
+        depth, semantic, pose, f = depth[::8], semantic[::8], pose[::8], 1280
+        origin = torch.floor(pose[:, :2] / res - f // 2) * res
+    frame = project_frame(depth, semantic, pose, camera, res, origin, backend="torch")
+    g, n = torch.Generator().manual_seed(seed), depth.shape[0]
+    maps = (torch.randint(0, 41, (n, f, f), generator=g, dtype=torch.uint8),
+            torch.rand(n, f, f, generator=g) < 0.2, torch.rand(n, f, f, generator=g) < 0.4)
+    if f == 1280:
+        maps = tuple(torch.zeros_like(m) for m in maps)
+    return (*maps, frame), {}, lambda result, args, kwargs: (result, args[:3])
+
+
+def _coverage_deltas(seed: int):
+    """The cells one fusion wrote into maps that already hold two earlier frames, counted against the scenes'
+    ground truth in the maps' frame (some cells listed twice, windows across the border)."""
+    from sea_torchrl.mapping import fuse_window, ground_truth_in_map_frame, project_frame  # noqa: PLC0415
+
+    *_, camera, res, origin, truth, size = _mapping_frames(seed)
+    n, f = origin.shape[0], 160
+    maps = [torch.zeros(n, f, f, dtype=dtype) for dtype in (torch.uint8, torch.bool, torch.bool)]
+    for steps_back in (2, 1, 0):
+        depth, semantic, pose, *_ = _mapping_frames(seed, steps_back)
+        frame = project_frame(depth, semantic, pose, camera, res, origin, backend="torch")
+        fused = fuse_window(*maps, frame, backend="torch")
+    truth = ground_truth_in_map_frame(truth, origin, res, f, sizes=size)
+    scratch = torch.empty(n * frame.size**2, dtype=torch.int32)
+    return (fused, truth, frame.corner, frame.size, scratch), {}, returned
+
+
+def _mark_near_floor(seed: int):
+    """Some envs into some of 40 maps in another order, agents 0.5 m from the maps' south-west corner (some
+    samples fall off the map)."""
+    from sea_torchrl.mapping import blind_floor_distance  # noqa: PLC0415
+
+    depth, _, pose, camera, res, _, _, _ = _mapping_frames(1)
+    envs = torch.arange(30).flip(0)[seed % 3 :: 3]
+    origin = torch.floor(pose[envs, :2] / res - 13) * res
+    explored = torch.rand(40, 64, 64, generator=torch.Generator().manual_seed(seed + 2)) < 0.1
+    args = (explored, depth[envs], pose[envs], camera, res, origin, blind_floor_distance(camera), envs)
+    return args, {}, lambda result, args, kwargs: args[0]
+
+
+def _crop_at(seed: int):
+    """Crops of 10 x 10 (or 1 x 37, a whole row) that lie on uint8 or bool grids, corners on every edge."""
+    g = torch.Generator().manual_seed(seed)
+    full = (torch.rand(3, 40, 50, generator=g) * 40).to((torch.uint8, torch.bool)[seed % 2])
+    size = ((10, 10), (1, 37))[seed // 2 % 2]
+    corner = torch.tensor([[0, 0], [40 - size[0], 50 - size[1]], [12, 7]])
+    return (full, corner, size), {}, returned
+
+
+CASES["mapping.project_frame"] = _project_frame
+CASES["mapping.fuse_window"] = _fuse_inputs
+CASES["mapping.coverage_deltas"] = _coverage_deltas
+CASES["mapping.mark_near_floor"] = _mark_near_floor
+CASES["mapping.crop_at"] = _crop_at
 # --- planning
 
 

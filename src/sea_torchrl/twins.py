@@ -49,6 +49,27 @@ def _table() -> tuple[Twin, ...]:
                       _segmentation_kernel.corrupt_labels_kernel))
     twins.append(Twin("sim.random_words", segmentation._random_words_torch, _torch_random_kernel.int64_words))
     # --- mapping (the mapping's twins are listed below this line)
+    from sea_torchrl.mapping import (  # noqa: PLC0415 - numba loads slowly
+        _crop_kernel,
+        _fusion_kernel,
+        _metrics_kernel,
+        _near_floor_kernel,
+        _projection_kernel,
+        crops,
+        fusion,
+        metrics,
+        near_floor,
+        projection,
+    )
+
+    twins.append(Twin("mapping.project_frame", projection._project_frame_torch,
+                      _projection_kernel.project_frame_kernel))
+    twins.append(Twin("mapping.fuse_window", fusion._fuse_window_torch, _fusion_kernel.fuse_window_kernel))
+    twins.append(Twin("mapping.coverage_deltas", metrics._coverage_deltas_torch,
+                      _metrics_kernel.coverage_deltas_kernel))
+    twins.append(Twin("mapping.mark_near_floor", near_floor._mark_near_floor_torch,
+                      _near_floor_kernel.mark_near_floor_kernel))
+    twins.append(Twin("mapping.crop_at", crops._crop_at_torch, _crop_kernel.crop_at_kernel))
     # --- planning (the planner's twins are listed below this line)
     from sea_torchrl.planning import _controller_kernel as ck  # noqa: PLC0415 - numba loads slowly
     from sea_torchrl.planning import _fmm_kernel, controller, dilate, fmm, waypoints, windows  # noqa: PLC0415

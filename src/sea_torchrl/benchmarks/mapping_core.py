@@ -28,9 +28,9 @@ from collections.abc import Callable
 
 import torch
 
+from sea_torchrl import mapping
 from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.categories import CEILING, FLOOR, WALL
-from sea_torchrl.mapping import projection as proj
 
 #: Paper sizes: full map 1280 cells = 48 m, so 3.75 cm cells; local map 128 cells.
 RESOLUTION = 0.0375
@@ -78,7 +78,7 @@ def room_frames(
 
 def naive_project(
     depth: torch.Tensor, semantic: torch.Tensor, pose: torch.Tensor, camera: Camera, resolution: float,
-    origin: torch.Tensor, bands: proj.HeightBands,
+    origin: torch.Tensor, bands: mapping.HeightBands,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The textbook way: the whole cloud in the world frame, cells, an int64 (height, class) key per point.
 
@@ -86,8 +86,8 @@ def naive_project(
         labels (N, S, S) uint8, obstacle (N, S, S) bool, explored (N, S, S) bool, as :func:`project_frame`.
     """
     n = depth.shape[0]
-    size = proj.window_size(camera, resolution)
-    world = proj.camera_to_world(proj.depth_to_camera_points(depth, camera), pose, camera)  # (N, P, 3)
+    size = mapping.window_size(camera, resolution)
+    world = mapping.camera_to_world(mapping.depth_to_camera_points(depth, camera), pose, camera)  # (N, P, 3)
     cells = torch.floor((world[..., :2] - origin[:, None]) / resolution).long().flip(-1)  # (N, P, 2) row, col
     agent = torch.floor((pose[:, :2] - origin) / resolution).long().flip(-1)
     local = cells - agent[:, None] + size // 2
@@ -105,7 +105,7 @@ def naive_project(
 
 
 def naive_fuse(
-    labels: torch.Tensor, obstacle: torch.Tensor, explored: torch.Tensor, frame: proj.FrameProjection
+    labels: torch.Tensor, obstacle: torch.Tensor, explored: torch.Tensor, frame: mapping.FrameProjection
 ) -> None:
     """Whole-map fusion: paste the window into full-size maps, then ``torch.where`` over every cell."""
     n, height, width = labels.shape
@@ -162,22 +162,22 @@ def time_batch(
         ``{"project", "naive_project", "fuse", "naive_fuse", "crop", "naive_crop"}`` -> ms.
     """
     camera = Camera()
-    bands = proj.HeightBands()
+    bands = mapping.HeightBands()
     depth, semantic, pose = room_frames(n, camera, torch.Generator().manual_seed(seed))
     # The map's corner 20 m south-west of the rooms (2 m for small test maps): windows lie on the map.
     origin = torch.full((n, 2), -20.0 if map_size >= 1000 else -2.0)
     on_device = [t.to(device) for t in (depth, semantic, pose, origin)]
-    frame = proj.project_frame(*on_device[:3], camera, RESOLUTION, on_device[3], bands)
+    frame = mapping.project_frame(*on_device[:3], camera, RESOLUTION, on_device[3], bands)
     dtypes = (torch.uint8, torch.bool, torch.bool)
     maps = [torch.zeros(n, map_size, map_size, dtype=dt, device=device) for dt in dtypes]
-    cpu_frame = proj.FrameProjection(frame.cells.cpu(), frame.keys.cpu(), frame.corner.cpu(), frame.size)
+    cpu_frame = mapping.FrameProjection(frame.cells.cpu(), frame.keys.cpu(), frame.corner.cpu(), frame.size)
     cpu_maps = [m.cpu() for m in maps]
-    center = frame.corner + proj.window_size(camera, RESOLUTION) // 2
+    center = frame.corner + mapping.window_size(camera, RESOLUTION) // 2
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
     fast: dict[str, Callable[[], object]] = {  # one mapping step, in pipeline order
-        "project": lambda: proj.project_frame(*on_device[:3], camera, RESOLUTION, on_device[3], bands),
-        "fuse": lambda: proj.fuse_window(*maps, frame),
-        "crop": lambda: proj.local_crop(maps[0], center, LOCAL_MAP),
+        "project": lambda: mapping.project_frame(*on_device[:3], camera, RESOLUTION, on_device[3], bands),
+        "fuse": lambda: mapping.fuse_window(*maps, frame),
+        "crop": lambda: mapping.local_crop(maps[0], center, LOCAL_MAP),
     }
     naive: dict[str, Callable[[], object]] = {
         "naive_project": lambda: naive_project(depth, semantic, pose, camera, RESOLUTION, origin, bands),

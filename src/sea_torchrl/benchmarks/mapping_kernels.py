@@ -25,7 +25,14 @@ import torch
 from sea_torchrl.benchmarks.backends import median_ms, table
 from sea_torchrl.config import RunConfig
 from sea_torchrl.envs import make_low_level_env
-from sea_torchrl.mapping import metrics, projection
+from sea_torchrl.mapping import (
+    blind_floor_distance,
+    coverage_deltas,
+    crop_at,
+    fuse_window,
+    mark_near_floor,
+    project_frame,
+)
 from sea_torchrl.transforms import full_maps
 
 
@@ -48,7 +55,7 @@ def time_stages(
     maps = (state.labels, state.obstacle, state.explored)
     m = mapping.local_size
     corner = (mapping.agent_cells(pose) - m // 2).clamp(0, mapping.map_size - m)  # as _write_outputs
-    reach = projection.blind_floor_distance(camera)
+    reach = blind_floor_distance(camera)
     truth, scratch = full_maps(env).ground_truth, torch.empty(n * frame.size**2, dtype=torch.int32)
 
     def step(backend: str) -> None:
@@ -58,14 +65,13 @@ def time_stages(
         metric._step(td, next_td)
 
     stages: dict[str, Callable[[str], object]] = {
-        "project_frame": lambda b: projection.project_frame(depth, semantic, pose, camera, res, state.origin,
-                                                            mapping.bands, b),
-        "fuse_window": lambda b: projection.fuse_window(*maps, frame, b),
-        "mark_near_floor": lambda b: projection.mark_near_floor(state.explored, depth, pose, camera, res,
-                                                                state.origin, reach, backend=b),
-        "crop_at x 3": lambda b: [projection.crop_at(g, corner, (m, m), backend=b) for g in maps],
-        "coverage_deltas": lambda b: metrics.coverage_deltas(fused, truth, frame.corner, frame.size, scratch,
-                                                             b),
+        "project_frame": lambda b: project_frame(depth, semantic, pose, camera, res, state.origin,
+                                                 mapping.bands, b),
+        "fuse_window": lambda b: fuse_window(*maps, frame, b),
+        "mark_near_floor": lambda b: mark_near_floor(state.explored, depth, pose, camera, res, state.origin,
+                                                     reach, backend=b),
+        "crop_at x 3": lambda b: [crop_at(g, corner, (m, m), backend=b) for g in maps],
+        "coverage_deltas": lambda b: coverage_deltas(fused, truth, frame.corner, frame.size, scratch, b),
         "mapping + metrics step": step,
     }
     times = median_ms(stages, repeats)

@@ -65,7 +65,7 @@ from tensordict import TensorDict, TensorDictBase
 from tqdm import tqdm
 
 from sea_torchrl.config import RunConfig, check
-from sea_torchrl.mapping.projection import crop_at
+from sea_torchrl.mapping import crop_at
 from sea_torchrl.sim.scenes import SPLIT_SEEDS
 
 #: Format tag of a pair dataset's ``meta.json``.

@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import torch
 
-from sea_torchrl.backend import check_backend, kernel_threads, use_kernel
-from sea_torchrl.mapping.projection import FusedCells, _check_resolution, crop_at
+from sea_torchrl.backend import check_backend, use_kernel
+from sea_torchrl.mapping._checks import check_resolution
+from sea_torchrl.mapping.crops import crop_at
+from sea_torchrl.mapping.frame import FusedCells
 
 #: How far (in cells) an origin may sit from the scene grid's lines and still count as snapped: float32
 #: round-off of ``k * resolution`` for maps of thousands of cells, far below any real misalignment.
@@ -45,7 +47,7 @@ def coverage_area(labels: torch.Tensor, resolution: float) -> torch.Tensor:
         tensor([0.0200, 0.0000])
     """
     _check_maps(labels, "labels")
-    _check_resolution(resolution)
+    check_resolution(resolution)
     return area_of(torch.count_nonzero(labels, dim=(-2, -1)), resolution)
 
 
@@ -75,7 +77,7 @@ def accurate_semantic_coverage(
             f"labels and ground_truth must share one frame and shape; got {tuple(labels.shape)} and "
             f"{tuple(ground_truth.shape)}"
         )
-    _check_resolution(resolution)
+    check_resolution(resolution)
     ground_truth = ground_truth.to(labels.device)
     correct = (labels == ground_truth) & (ground_truth != 0)
     return area_of(torch.count_nonzero(correct, dim=(-2, -1)), resolution)
@@ -92,26 +94,26 @@ def coverage_deltas(
     """Change in known cells and in correctly labelled cells caused by one fusion: incremental CovP / ASCP.
 
     Counting a 1280 x 1280 map per env at every step reads megabytes per env; a fusion changes only the cells
-    it wrote. Those are listed with repeats (:class:`~sea_torchrl.mapping.projection.FusedCells`), so each
+    it wrote. Those are listed with repeats (:class:`~sea_torchrl.mapping.frame.FusedCells`), so each
     written cell is counted once: the first listing of each cell wins a ``scatter_reduce(amin)`` into a
     window-sized scratch (every written cell lies in its env's window of side ``window``).
 
     Args:
-        fused: what :func:`~sea_torchrl.mapping.projection.fuse_window` wrote into ``(N, H, W)`` maps.
+        fused: what :func:`~sea_torchrl.mapping.fusion.fuse_window` wrote into ``(N, H, W)`` maps.
         ground_truth: (N, H, W) uint8 in the maps' frame.
         corner: (N, 2) int64 map cell of each env's window cell (0, 0).
         window: S, the window side in cells.
         scratch: optional (N * S * S,) int32 work buffer (reused across calls; its content does not matter).
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the torch ops below, or on a CPU the compiled
-            :func:`~sea_torchrl.mapping.metrics_kernel.count_deltas` (the same counts; it needs the targets in
-            env order, as :func:`~sea_torchrl.mapping.projection.fuse_window` lists them).
+            loop of ``mapping._metrics_kernel`` (the same counts; it needs the targets in env order, as
+            :func:`~sea_torchrl.mapping.fusion.fuse_window` lists them).
 
     Returns:
         known: (N,) int64, cells that went from unknown (0) to known.
         correct: (N,) int64, change in the number of cells whose label equals a non-void ground truth.
 
     Examples:
-        >>> from sea_torchrl.mapping.projection import FusedCells
+        >>> from sea_torchrl.mapping.frame import FusedCells
         >>> gt = torch.tensor([[[2, 2], [1, 0]]], dtype=torch.uint8)
         >>> u8 = torch.uint8
         >>> fused = FusedCells(target=torch.tensor([0, 0, 2, 3]), before=torch.tensor([0, 0, 1, 0], dtype=u8),
@@ -120,12 +122,22 @@ def coverage_deltas(
         (tensor([2]), tensor([0]))
     """
     check_backend(backend)
-    n, height, width = ground_truth.shape
-    target = fused.target
+    n, target = ground_truth.shape[0], fused.target
     if scratch is None or scratch.numel() < n * window * window:
         scratch = torch.empty(n * window * window, dtype=torch.int32, device=target.device)
-    if use_kernel(backend, target.device):
-        return _coverage_deltas_kernel(fused, ground_truth, corner, window, scratch)
+    if use_kernel(backend, target.device):  # numba loads slowly: its kernels are imported on first use
+        from sea_torchrl.mapping._metrics_kernel import coverage_deltas_kernel as body  # noqa: PLC0415
+    else:
+        body = _coverage_deltas_torch
+    return body(fused, ground_truth, corner, window, scratch)
+
+
+def _coverage_deltas_torch(
+    fused: FusedCells, ground_truth: torch.Tensor, corner: torch.Tensor, window: int, scratch: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`coverage_deltas` in torch ops: its arguments, with ``scratch`` given."""
+    n, height, width = ground_truth.shape
+    target = fused.target
     k = target.numel()
     env = torch.div(target, height * width, rounding_mode="floor")
     local = target - env * (height * width)
@@ -146,29 +158,6 @@ def coverage_deltas(
     return known, correct
 
 
-def _coverage_deltas_kernel(
-    fused: FusedCells, ground_truth: torch.Tensor, corner: torch.Tensor, window: int, scratch: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`coverage_deltas` by the compiled :func:`~sea_torchrl.mapping.metrics_kernel.count_deltas`."""
-    from sea_torchrl.mapping.metrics_kernel import count_deltas  # noqa: PLC0415 - numba loads slowly
-
-    n, height, width = ground_truth.shape
-    known, correct = torch.empty(n, dtype=torch.int64), torch.empty(n, dtype=torch.int64)
-    # The kernel marks a byte per window cell: the int32 buffer's first quarter, a quarter of the cache lines.
-    seen = scratch.view(torch.uint8)
-    kernel_threads()
-    ordered = count_deltas(
-        fused.target.contiguous().numpy(), fused.before.contiguous().numpy(),
-        fused.after.contiguous().numpy(), ground_truth.contiguous().view(-1).numpy(),
-        corner.to(torch.int64).contiguous().numpy(), window, height, width, seen.numpy(), known.numpy(),
-        correct.numpy(),
-    )
-    if not ordered:
-        raise ValueError("fused.target must list each env's cells in env order, inside its window, as "
-                         "fuse_window does")
-    return known, correct
-
-
 def snap_origin(origin: torch.Tensor, resolution: float) -> torch.Tensor:
     """Move map origins to the nearest scene-grid corner (whole multiples of ``resolution``).
 
@@ -183,7 +172,7 @@ def snap_origin(origin: torch.Tensor, resolution: float) -> torch.Tensor:
         >>> snap_origin(torch.tensor([[-0.26, 1.04]]), 0.1)
         tensor([[-0.3000,  1.0000]])
     """
-    _check_resolution(resolution)
+    check_resolution(resolution)
     if origin.shape[-1:] != (2,) or not origin.dtype.is_floating_point:
         raise ValueError(f"origin must be (..., 2) float (x, y); got {tuple(origin.shape)} {origin.dtype}")
     return torch.round(origin.to(torch.float64) / resolution).mul_(resolution).to(torch.float32)
@@ -226,7 +215,7 @@ def ground_truth_in_map_frame(
     n = scene_semantic.shape[0]
     if tuple(origin.shape) != (n, 2) or not origin.dtype.is_floating_point:
         raise ValueError(f"origin must be ({n}, 2) float (x, y); got {tuple(origin.shape)} {origin.dtype}")
-    _check_resolution(resolution)
+    check_resolution(resolution)
     if not isinstance(map_size, int) or map_size < 1:
         raise ValueError(f"map_size must be an int >= 1 cells; got {map_size!r}")
     cells = origin.to(torch.float64) / resolution

@@ -12,7 +12,7 @@ from sea_torchrl.backend import check_backend
 from sea_torchrl.camera import Camera
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.geometry import world_to_cell
-from sea_torchrl.mapping.projection import (
+from sea_torchrl.mapping import (
     FrameProjection,
     FusedCells,
     HeightBands,
@@ -89,7 +89,7 @@ class SemanticMapping(EnvTransform):
     ``resolution`` metres (paper: 1280 x 0.0375 m = 48 m). The local crop is ``local_size`` cells
     (paper: 128) around the agent, shifted inward at the full map's border as in SemExp, so
     ``agent_local_cell`` is the crop centre except near the border. New observations overwrite older labels
-    (:func:`~sea_torchrl.mapping.projection.fuse_window`).
+    (:func:`~sea_torchrl.mapping.fusion.fuse_window`).
 
     Args:
         camera: the camera that made the frames (intrinsics, mount height, range).
@@ -98,11 +98,11 @@ class SemanticMapping(EnvTransform):
         local_size: M, cells per side of the local crop, <= F.
         bands: the height bands sorting points into floor, obstacle and dropped.
         near_floor: also mark as explored the visibly free floor in front of the camera that no image row
-            reaches (:func:`~sea_torchrl.mapping.projection.near_floor_cells`); frontier explorers need it,
+            reaches (:func:`~sea_torchrl.mapping.near_floor.near_floor_cells`); frontier explorers need it,
             plain mapping does not (it costs about 15 % of a step at N = 64).
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`, how the projection, fusion, near floor and
             crops run: torch ops (any device), or on a CPU the compiled kernels of
-            :mod:`~sea_torchrl.mapping.projection_kernel` (the same maps, crops and ``last_update``, bit for
+            :mod:`sea_torchrl.mapping` (the same maps, crops and ``last_update``, bit for
             bit, several times faster); ``auto`` picks the kernels on a CPU. The projected
             :class:`~sea_torchrl.transforms.exploration_metrics.ExplorationMetrics` of the env follows it.
 
@@ -186,7 +186,7 @@ class SemanticMapping(EnvTransform):
 
     def _mark_near_floor(self, obs: TensorDictBase, envs: torch.Tensor | slice) -> None:
         """Explored (not labelled): the free floor in front of the camera that no image row reaches
-        (:func:`~sea_torchrl.mapping.projection.near_floor_cells`), so explorers do not circle it."""
+        (:func:`~sea_torchrl.mapping.near_floor.near_floor_cells`), so explorers do not circle it."""
         s = self.state
         mark_near_floor(
             s.explored, obs.get("depth"), obs.get("pose"), self.camera, self.resolution, s.origin[envs],

@@ -1,0 +1,141 @@
+""":func:`~sea_torchrl.mapping.fusion.fuse_window`'s CPU kernel: one pass over a frame's listed cells writes
+them into the full maps, as the torch ops write them (same maps, same
+:class:`~sea_torchrl.mapping.frame.FusedCells`, bit for bit; ``tests/test_twins.py``).
+
+:func:`fuse_window_kernel` is the kernel twin of the torch body; it takes ``fuse_window``'s checked arguments
+and runs the compiled :func:`_fuse_cells` on one bundle of arrays, parallel over envs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+import torch
+
+from sea_torchrl.backend import kernel_threads
+from sea_torchrl.kernel_math import quotient
+from sea_torchrl.mapping.frame import CLASS_MASK, OBSTACLE_KEY, FrameProjection, FusedCells
+
+
+class _FuseArrays(NamedTuple):
+    """What :func:`_fuse_cells` reads and writes.
+
+    Attributes:
+        cells: (K,) int64 listed window cells ``i * S * S + row * S + col``, env by env (env order).
+        keys: (K,) int16 their keys.
+        corner: (n, 2) int64 map cell of each env's window cell (0, 0).
+        size: S, the window side.
+        height, width: the maps' H and W.
+        labels: (n * H * W,) uint8, obstacle and explored (n * H * W,) bool: the flat maps, updated in place.
+        target, before, after: (K,) int64, uint8, uint8 out: the map cells written (window cells off the map
+            skipped, order kept) and their labels before and after.
+    """
+
+    cells: np.ndarray
+    keys: np.ndarray
+    corner: np.ndarray
+    size: int
+    height: int
+    width: int
+    labels: np.ndarray
+    obstacle: np.ndarray
+    explored: np.ndarray
+    target: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+
+
+def fuse_window_kernel(
+    full_labels: torch.Tensor, full_obstacle: torch.Tensor, full_explored: torch.Tensor,
+    frame: FrameProjection,
+) -> FusedCells:
+    """``fuse_window`` by the compiled loop: its arguments, checked, on a CPU.
+
+    Raises:
+        ValueError: ``frame.cells`` are not in env order (nothing is written then).
+    """
+    _, height, width = full_labels.shape
+    k = frame.cells.numel()
+    target = torch.empty(k, dtype=torch.int64)
+    before, after = torch.empty(k, dtype=torch.uint8), torch.empty(k, dtype=torch.uint8)
+    kernel_threads()
+    count = _fuse_cells(_FuseArrays(
+        frame.cells.contiguous().numpy(), frame.keys.contiguous().numpy(),
+        frame.corner.to(torch.int64).contiguous().numpy(), frame.size, height, width,
+        full_labels.view(-1).numpy(), full_obstacle.view(-1).numpy(), full_explored.view(-1).numpy(),
+        target.numpy(), before.numpy(), after.numpy(),
+    ))
+    if count < 0:
+        raise ValueError("frame.cells must list each env's window cells in env order, as project_frame does")
+    return FusedCells(target=target[:count], before=before[:count], after=after[:count])
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tested through its twin
+    """Write a frame's listed cells into the full maps, as ``fuse_window``'s torch ops do.
+
+    Returns:
+        The number of map cells written (the first entries of ``arrays.target``, ``before``, ``after``), or
+        -1 if ``arrays.cells`` are not in env order (nothing is written then).
+    """
+    # One name per field, bound before the parallel loops: numba's parallel loops lose writes to arrays read
+    # through a tuple (numba issue 7135), and a tuple assignment of the fields lost them too (tested).
+    cells = arrays.cells
+    keys = arrays.keys
+    corner = arrays.corner
+    size = arrays.size
+    height = arrays.height
+    width = arrays.width
+    labels = arrays.labels
+    obstacle = arrays.obstacle
+    explored = arrays.explored
+    target = arrays.target
+    before = arrays.before
+    after = arrays.after
+    n = corner.shape[0]
+    window = size * size
+    bounds = np.searchsorted(cells, np.arange(n + 1) * window)  # each env's run of cells
+    if bounds[0] != 0 or bounds[n] != cells.shape[0]:
+        return -1
+    mapped = np.empty(cells.shape[0], np.int64)  # map cell of each listed cell, -1 off the map
+    written = np.zeros(n + 1, np.int64)
+    misplaced = np.zeros(n, np.bool_)
+    for i in numba.prange(n):
+        count, bad, row0, col0 = 0, False, corner[i, 0], corner[i, 1]
+        for j in range(bounds[i], bounds[i + 1]):  # branch-free
+            local = cells[j] - i * window
+            bad |= (local < 0) | (local >= window)  # runs found by bisection hold one env only if ordered
+            row = quotient(local, size)
+            col = col0 + local - row * size
+            row += row0
+            inside = (row >= 0) & (row < height) & (col >= 0) & (col < width)
+            mapped[j] = ((i * height + row) * width + col + 1) * inside - 1
+            count += inside
+        written[i + 1] = count
+        misplaced[i] = bad
+    if misplaced.any():
+        return -1
+    for i in range(n):
+        written[i + 1] += written[i]
+    for i in numba.prange(n):
+        # Every label before any write: a cell listed twice reads the same label both times.
+        o = written[i]
+        for j in range(bounds[i], bounds[i + 1]):
+            t = mapped[j]
+            if t >= 0:
+                label = np.uint8(keys[j] & CLASS_MASK)
+                target[o] = t
+                before[o] = labels[t]
+                after[o] = before[o] if label == 0 else label  # void keeps the class
+                o += 1
+        o = written[i]
+        for j in range(bounds[i], bounds[i + 1]):
+            t = mapped[j]
+            if t >= 0:
+                explored[t] = True
+                obstacle[t] |= keys[j] >= OBSTACLE_KEY
+                labels[t] = after[o]
+                o += 1
+    return written[n]

@@ -1,0 +1,156 @@
+""":func:`~sea_torchrl.mapping.projection.project_frame`'s CPU kernel: one pass over the pixels lists the
+window cells a frame observes and the key of each, as the torch ops list them (same cells, same order, same
+keys, bit for bit; ``tests/test_twins.py``).
+
+:func:`project_frame_kernel` is the kernel twin of the torch body; it takes ``project_frame``'s checked
+arguments and runs the compiled :func:`_project_pixels` on one bundle of arrays, parallel over envs.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+import torch
+
+from sea_torchrl.backend import kernel_threads
+from sea_torchrl.camera import Camera
+from sea_torchrl.kernel_math import fma32
+from sea_torchrl.mapping._rays import frame_rays
+from sea_torchrl.mapping.frame import CLASS_BITS, HEIGHT_LEVELS, FrameProjection
+
+
+class _ProjectArrays(NamedTuple):
+    """What :func:`_project_pixels` reads and writes.
+
+    Attributes:
+        depth: (n, h, w) float32 metres of forward distance; rows ``first_row`` on are projected.
+        semantic: (n, h, w) uint8 classes.
+        first_row: the first image row that can keep a point.
+        level_per_metre: (h - first_row,) float32 height levels per metre of depth of each projected row.
+        camera_level, max_depth, nudge: float32, the camera's height level, the range (m), and the push
+            along the ray (m, ``SURFACE_NUDGE_CELLS`` cells).
+        start: (n, 2) float32 agent position in window cells ``(col, row)``.
+        step_col, step_row: (n, w) float32 window cells per metre of depth along each column's ray.
+        size: S, the window side in cells.
+        cells: (n * (h - first_row) * w,) int64 out, the listed cells ``i * S * S + row * S + col``.
+        keys: the same length, int16 out, each listed cell's key (its top-most point).
+    """
+
+    depth: np.ndarray
+    semantic: np.ndarray
+    first_row: int
+    level_per_metre: np.ndarray
+    camera_level: np.float32
+    max_depth: np.float32
+    nudge: np.float32
+    start: np.ndarray
+    step_col: np.ndarray
+    step_row: np.ndarray
+    size: int
+    cells: np.ndarray
+    keys: np.ndarray
+
+
+def project_frame_kernel(
+    depth: torch.Tensor, semantic: torch.Tensor, pose: torch.Tensor, camera: Camera, resolution: float,
+    origin: torch.Tensor, bands,
+) -> FrameProjection:
+    """``project_frame`` by the compiled loop: its arguments, checked, with ``semantic`` (N, 1, h, w) and
+    ``bands`` a :class:`~sea_torchrl.mapping.projection.HeightBands`, on a CPU."""
+    n, _, h, w = depth.shape
+    rays = frame_rays(pose, camera, resolution, origin, bands.obstacle_low, bands.obstacle_high, depth.device)
+    listed = torch.empty(n * (h - rays.first_row) * w, dtype=torch.int64)
+    keys = torch.empty(listed.shape, dtype=torch.int16)
+    kernel_threads()
+    count = _project_pixels(_ProjectArrays(
+        depth[:, 0].to(torch.float32).contiguous().numpy(), semantic[:, 0].contiguous().numpy(),
+        rays.first_row, rays.level_per_metre.numpy(), np.float32(rays.camera_level),
+        np.float32(camera.max_depth), np.float32(rays.nudge), rays.start.numpy(), rays.step_col.numpy(),
+        rays.step_row.numpy(), rays.size, listed.numpy(), keys.numpy(),
+    ))
+    corner = rays.agent_cell - rays.size // 2
+    return FrameProjection(cells=listed[:count], keys=keys[:count], corner=corner, size=rays.size)
+
+
+@numba.njit(parallel=True, cache=True, nogil=True)
+def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compiled; tested through its twin
+    """List the window cells a frame observes and the key of each, as ``project_frame``'s torch ops do.
+
+    Returns:
+        K, the number of listed cells (the first K entries of ``arrays.cells`` and ``arrays.keys``).
+    """
+    # One name per field, bound before the parallel loops: numba's parallel loops lose writes to arrays read
+    # through a tuple (numba issue 7135), and a tuple assignment of the fields lost them too (tested).
+    depth = arrays.depth
+    semantic = arrays.semantic
+    first_row = arrays.first_row
+    level_per_metre = arrays.level_per_metre
+    camera_level = arrays.camera_level
+    max_depth = arrays.max_depth
+    nudge = arrays.nudge
+    start = arrays.start
+    step_col = arrays.step_col
+    step_row = arrays.step_row
+    size = arrays.size
+    cells = arrays.cells
+    keys = arrays.keys
+    n, h, w = depth.shape
+    rows = h - first_row
+    pixels, window = rows * w, size * size
+    zero, top = np.float32(0.0), np.float32(2 * HEIGHT_LEVELS)
+    # Per pixel: window cell and key, both 0 where dropped (no kept point reaches window cell 0), and
+    # whether it is listed. The loops over image rows are branch-free so that the compiler vectorises them;
+    # only the scatter into the window and the compaction are scalar.
+    cell = np.empty((n, rows, w), np.int32)
+    key = np.empty((n, rows, w), np.int16)
+    new = np.empty((n, rows, w), np.uint8)
+    order = np.empty((n, pixels + 1), np.int32)  # each env's listed pixels (+1: a branch-free compaction)
+    scratch = np.empty((n, window), np.int16)  # each env's window of keys, cleared where a point lands
+    listed = np.zeros(n + 1, np.int64)  # then the offset of each env's part of the lists
+    for i in numba.prange(n):
+        col0, row0, gain_col, gain_row = start[i, 0], start[i, 1], step_col[i], step_row[i]
+        for r in range(rows):
+            gain = level_per_metre[r]
+            d_row, s_row = depth[i, first_row + r], semantic[i, first_row + r]
+            c_row, k_row = cell[i, r], key[i, r]
+            for c in range(w):
+                d = d_row[c]
+                level = fma32(d, gain, camera_level)
+                keep = (d > zero) & (d <= max_depth) & (level < top)  # False for NaN
+                d = d if keep else zero  # dropped pixels compute on a harmless number
+                level = max(level, np.float32(1.0)) if keep else zero  # level 0 is left for "no point"
+                dist = d + nudge
+                col = np.int32(np.floor(fma32(dist, gain_col[c], col0)))
+                row = np.int32(np.floor(fma32(dist, gain_row[c], row0)))
+                c_row[c] = (row * size + col) * keep
+                k_row[c] = ((np.int16(level) << CLASS_BITS) + s_row[c]) * keep
+        # The torch path's list: a kept pixel whose left or upper neighbour lies in the same cell is a repeat.
+        for r in range(rows):
+            here, above, k_row, n_row = cell[i, r], cell[i, max(r - 1, 0)], key[i, r], new[i, r]
+            top_row = r == 0
+            n_row[0] = (k_row[0] > 0) & (top_row | (above[0] != here[0]))
+            for c in range(1, w):
+                k = here[c]
+                n_row[c] = (k_row[c] > 0) & (here[c - 1] != k) & (top_row | (above[c] != k))
+        win, flat_cell, flat_key, flat_new = scratch[i], cell[i].ravel(), key[i].ravel(), new[i].ravel()
+        mine = order[i]
+        for p in range(pixels):
+            win[flat_cell[p]] = 0
+        count = 0
+        for p in range(pixels):
+            k = flat_cell[p]
+            win[k] = max(win[k], flat_key[p])  # the top-most point of each cell
+            mine[count] = p
+            count += flat_new[p]
+        listed[i + 1] = count
+    for i in range(n):
+        listed[i + 1] += listed[i]
+    for i in numba.prange(n):
+        o, win, flat_cell, mine = listed[i], scratch[i], cell[i].ravel(), order[i]
+        for j in range(listed[i + 1] - o):
+            k = flat_cell[mine[j]]
+            cells[o + j] = i * window + k
+            keys[o + j] = win[k]
+    return listed[n]
