@@ -204,6 +204,12 @@ class EnvTransform(Transform):
     # ---------------------------------------------------------------------------------------- TorchRL
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         env = self._require_env()
+        missing = [key for key in self.in_keys if key not in tensordict_reset.keys(True)]
+        if missing:
+            raise RuntimeError(
+                f"{type(self).__name__} needs {missing[0]!r} from a transform before it in the same "
+                "TransformedEnv (or from the base env)"
+            )
         flat = _flat(tensordict_reset)
         n = flat.batch_size[0]
         slot = self._states.get(env)

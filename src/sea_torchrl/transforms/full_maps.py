@@ -82,9 +82,9 @@ def full_maps(env: EnvBase) -> FullMaps | None:
 
 
 def env_chunks(n: int, envs: torch.Tensor | None, device: torch.device) -> tuple[torch.Tensor, ...]:
-    """``envs`` (all ``n`` when None) as index tensors of at most :data:`FULL_MAP_CHUNK` envs."""
+    """``envs`` (all ``n`` when None) as index tensors of 1 to :data:`FULL_MAP_CHUNK` envs (none for none)."""
     idx = torch.arange(n, device=device) if envs is None else envs.to(device)
-    return idx.split(FULL_MAP_CHUNK)
+    return idx.split(FULL_MAP_CHUNK) if len(idx) else ()
 
 
 def _derive(grid: torch.Tensor, envs: torch.Tensor | None, dtype: torch.dtype, make) -> torch.Tensor:
