@@ -136,6 +136,40 @@ class CompletionConfig:
         )
 
 
+#: How SEA's confidence term reads ``m_conf`` at the goal (:class:`~sea_torchrl.transforms.SEAReward`).
+CONF_MODES: tuple[str, ...] = ("uncertainty", "confidence", "gain", "off")
+
+
+@dataclass
+class RewardConfig:
+    """SEA's reward per goal period (III.C): ``eta_c dCovP + eta_asc asc_scale dASCC + eta_conf c(goal)``.
+
+    Areas are scaled by ``area_scale`` (reward units per m^2) and the confidence term by ``conf_scale``, so
+    that no term dwarfs the others; docs/sac.md gives each term's measured magnitude under random and
+    frontier goals. The Table II ablations are overrides: ``reward.eta_c=0``, ``reward.eta_asc=0``,
+    ``reward.eta_conf=0``, ``reward.conf_mode=confidence``.
+    """
+
+    eta_c: float = 0.6  # weight of the coverage term, dCovP (paper: 0.6)
+    eta_asc: float = 0.4  # weight of the accurate-semantic-coverage term, dASCC (paper: 0.4)
+    eta_conf: float = 0.4  # weight of the confidence term c(goal) (paper: 0.4)
+    asc_scale: float = 2.0  # the paper's doubling of dASCC, explicit
+    area_scale: float = 0.25  # reward units per m^2 of dCovP and dASCC (a frontier period adds about 4 m^2)
+    conf_scale: float = 1.0  # reward units per unit of c(goal), which lies in [0, 1] ([-1, 1] for gain)
+    # c(goal) from m_conf over the goal's disk: uncertainty = 1 - conf before the period (the paper's text:
+    # seek uncertain areas), confidence = conf before (the literal equation), gain = conf after - before, off
+    conf_mode: str = "uncertainty"
+
+    def __post_init__(self) -> None:
+        for name in ("eta_c", "eta_asc", "eta_conf", "asc_scale", "area_scale", "conf_scale"):
+            value = getattr(self, name)
+            check(
+                isinstance(value, int | float) and value >= 0 and value == value,
+                f"{name} must be a number >= 0; got {value!r}",
+            )
+        check(self.conf_mode in CONF_MODES, f"conf_mode must be one of {CONF_MODES}; got {self.conf_mode!r}")
+
+
 @dataclass
 class RunConfig:
     """Root of every entry point's config: shared by train, evaluate, bench and viz."""
@@ -149,6 +183,7 @@ class RunConfig:
     mapping: MappingConfig = field(default_factory=MappingConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     completion: CompletionConfig = field(default_factory=CompletionConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
         check(

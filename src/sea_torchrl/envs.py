@@ -38,6 +38,7 @@ from sea_torchrl.transforms import (
     MapCompletion,
     SemanticMapping,
 )
+from sea_torchrl.transforms.sea_reward import SEAReward
 
 
 def make_sim_env(
@@ -131,7 +132,8 @@ def make_env(
     With ``cfg.completion.enabled``, SEA's local and full mappers follow, once per goal period
     (:func:`add_completion`): ``m_cmplt`` and ``m_conf`` join the observation and ``covc`` / ``ascc`` the
     metrics. The checkpoint (``cfg.completion.checkpoint``, "" = the shipped default) is loaded before
-    anything else is built, so a missing or bad file fails at once.
+    anything else is built, so a missing or bad file fails at once. Last comes :class:`SEAReward`
+    (:func:`make_reward`): ``reward`` and its terms ``r_cover``, ``r_asc``, ``r_conf`` per goal period.
     """
     nets = None
     if cfg.completion.enabled:
@@ -153,7 +155,29 @@ def make_env(
     )
     if nets is not None:
         add_completion(low, *nets)
+    low.append_transform(make_reward(cfg, low.base_env.scenes.resolution))
     return low
+
+
+def make_reward(cfg: RunConfig, resolution: float) -> SEAReward:
+    """The :class:`SEAReward` of ``cfg.reward``, on maps of ``resolution`` m per cell.
+
+    With completion, ``dASC`` is the change of ASCC and ``c(goal)`` reads ``m_conf``; without it there is
+    no completed map and no confidence: ``dASC`` is the change of ASCP and the confidence term is off.
+    """
+    r = cfg.reward
+    completion = cfg.completion.enabled
+    return SEAReward(
+        eta_c=r.eta_c,
+        eta_asc=r.eta_asc,
+        eta_conf=r.eta_conf,
+        asc_scale=r.asc_scale,
+        area_scale=r.area_scale,
+        conf_scale=r.conf_scale,
+        conf_mode=r.conf_mode if completion else "off",
+        goal_radius=cfg.planner.goal_radius / resolution,
+        asc_key="ascc" if completion else "ascp",
+    )
 
 
 def add_completion(env: TransformedEnv, completion: nn.Module, confidence: nn.Module) -> TransformedEnv:

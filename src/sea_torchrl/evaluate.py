@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from sea_torchrl.config import RunConfig, check, to_config
 
-POLICIES = ("random", "nearest_frontier", "utility_frontier")
+POLICIES = ("random", "nearest_frontier", "utility_frontier", "sac")
 METRICS = ("covp", "ascp")
 #: Reported too when ``completion.enabled``: the same metrics on the completed map M_cmplt.
 COMPLETED_METRICS = ("covc", "ascc")
@@ -46,11 +46,17 @@ class EvaluateConfig(RunConfig):
     episodes: int = 20  # houses 0..episodes-1 of the split, one episode each
     out_dir: str = "outputs/evaluate"  # JSON, markdown (and videos) go here
     video: bool = False  # write one MP4 per batch (env 0, a frame per goal period)
+    checkpoint: str = ""  # policy=sac: the policy.pt a recipe=sac run wrote (its actor, deterministic)
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check(self.policy in POLICIES, f"policy must be one of {POLICIES}; got {self.policy!r}")
         check(self.episodes >= 1, f"episodes must be >= 1; got {self.episodes}")
+        check(
+            (self.policy == "sac") == bool(self.checkpoint),
+            f"checkpoint goes with policy=sac (checkpoint=<out_dir>/policy.pt), and only with it; got "
+            f"policy={self.policy!r}, checkpoint={self.checkpoint!r}",
+        )
 
 
 ConfigStore.instance().store(name="evaluate_schema", node=EvaluateConfig)
@@ -61,11 +67,31 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
     from sea_torchrl.planning.frontier import NearestFrontier, RandomGoal, UtilityFrontier
 
     agent = cfg.env.house.agent_radius
+    if cfg.policy == "sac":
+        return load_sac_policy(cfg)
     if cfg.policy == "random":
         return RandomGoal(seed=cfg.seed)
     if cfg.policy == "nearest_frontier":
         return NearestFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
     return UtilityFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
+
+
+def load_sac_policy(cfg: EvaluateConfig):
+    """The frozen SAC actor of ``cfg.checkpoint``, checked against this run's maps.
+
+    Raises:
+        ValueError: one line naming the file (see :func:`~sea_torchrl.sac.policy_io.load_policy`), or the
+            policy reads ``m_cmplt`` / ``m_conf`` while ``completion.enabled`` is false.
+    """
+    from sea_torchrl.sac.policy_io import load_policy
+
+    policy = load_policy(cfg.checkpoint, cfg.mapping.local_size, cfg.device)
+    needs = policy.config.use_cmplt or policy.config.use_conf
+    check(
+        cfg.completion.enabled or not needs,
+        f"{cfg.checkpoint} reads m_cmplt / m_conf: evaluate it with completion.enabled=true",
+    )
+    return policy
 
 
 def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:

@@ -22,6 +22,9 @@ recipe writes its outputs. Rerunning with the same ``out_dir`` resumes an interr
 
 Recipes:
 
+- ``sac`` and ``sac_hour`` (:mod:`sea_torchrl.sac`, ``docs/sac.md``): SEA's goal policy trained with SAC
+  over the pipeline with completion and the SEA reward, then evaluated on val against random goals; ``sac``
+  is the package's main job (minutes on a CPU), ``sac_hour`` the first real test (about an hour).
 - ``completion`` (:mod:`sea_torchrl.completion.trainer`, ``docs/completion.md``): collects completion pairs
   if needed, trains the completion then the confidence network, reports on val.
 
@@ -47,6 +50,8 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from sea_torchrl.atomic import atomic_write
 from sea_torchrl.completion import trainer as completion_trainer
 from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.sac import run as sac_run
+from sea_torchrl.sac.recipe import SACRecipe
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,8 @@ class Recipe:
 #: Recipe name -> schema and run function; each also has ``recipes/recipe/<name>.yaml``.
 RECIPES: dict[str, Recipe] = {
     "completion": Recipe(completion_trainer.CompletionRecipe, completion_trainer.run),
+    "sac": Recipe(SACRecipe, sac_run.run),
+    "sac_hour": Recipe(SACRecipe, sac_run.run),
 }
 
 

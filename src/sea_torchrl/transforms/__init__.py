@@ -14,6 +14,7 @@ from sea_torchrl.transforms.exploration_metrics import ExplorationMetrics
 from sea_torchrl.transforms.full_mapper import ConfidenceAwareFullMapper
 from sea_torchrl.transforms.full_maps import FullMaps, completed_full_map, confidence_full_map, full_maps
 from sea_torchrl.transforms.map_completion import MapCompletion
+from sea_torchrl.transforms.sea_reward import SEAReward
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
 __all__ = [
@@ -24,6 +25,7 @@ __all__ = [
     "ExplorationMetrics",
     "FullMaps",
     "MapCompletion",
+    "SEAReward",
     "SemanticMapping",
     "completed_full_map",
     "confidence_full_map",

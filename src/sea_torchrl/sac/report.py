@@ -1,0 +1,76 @@
+"""What a ``recipe=sac`` run shows a reader: the learning curve (PNG) and a short markdown report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+#: Table headers of the metrics.
+NAMES = {"covp": "CovP", "ascp": "ASCP", "covc": "CovC", "ascc": "ASCC"}
+
+
+def learning_curve(path: Path, history: list[dict[str, Any]], random_scores: dict[str, Any]) -> Path:
+    """Episode return and CovP against decisions, warm-up (random goals) episodes and learned ones apart,
+    with the random-goal level as a line: the warm-up episodes' mean return, and the val evaluation's mean
+    CovP of random goals.
+
+    Args:
+        path: the PNG to write.
+        history: one dict per training episode (``decisions``, ``random``, ``return``, ``covp``, ...).
+        random_scores: ``evaluate``'s JSON for random goals.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    warm = [r for r in history if r["random"]]
+    for ax, key, label in (
+        (axes[0], "return", "episode return"),
+        (axes[1], "covp", "CovP m^2 (train houses)"),
+    ):
+        for group, style, name in (
+            (warm, "o", "random warm-up"),
+            ([r for r in history if not r["random"]], ".", "SAC (exploring)"),
+        ):
+            if group:
+                ax.plot([r["decisions"] for r in group], [r[key] for r in group], style, ms=3, label=name)
+        if key == "return" and warm:
+            ax.axhline(
+                sum(r["return"] for r in warm) / len(warm), color="grey", ls="--", label="random level"
+            )
+        if key == "covp":
+            ax.axhline(random_scores["covp"]["mean"], color="grey", ls=":", label="random goals on val")
+        ax.set_xlabel("decisions (goal periods, all envs)")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def markdown(result: dict[str, Any], scores: dict[str, dict[str, Any]], metrics: tuple[str, ...]) -> str:
+    """``report.md``: the run's counters, and SAC against random goals on the val episodes."""
+    shown = [m for m in metrics if m in scores["sac"]]
+    lines = [
+        f"# recipe={result['recipe']} seed={result['seed']}",
+        "",
+        f"{result['decisions']} decisions, {result['updates']} updates, {result['wall_s']:.0f} s of "
+        f"training; {result['transition_bytes'] / 1e3:.1f} kB per stored transition.",
+        "",
+        f"Val, {result['episodes']['eval']} episodes (mean ± 95 % half-width, m^2 after the episode):",
+        "",
+        "| policy | " + " | ".join(NAMES[m] for m in shown) + " |",
+        "|---|" + "---:|" * len(shown),
+    ]
+    for policy, s in scores.items():
+        lines.append(
+            f"| {policy} | " + " | ".join(f"{s[m]['mean']:.2f} ± {s[m]['ci95']:.2f}" for m in shown) + " |"
+        )
+    lines += ["", "![learning curve](learning_curve.png)", ""]
+    return "\n".join(lines)
