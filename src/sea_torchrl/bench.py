@@ -6,7 +6,9 @@ ops), ``render`` (ray caster vs a naive one), ``mapping`` (projection and fusion
 CPU each mapping stage's kernel vs its torch ops; sim + mapping vs sim alone), ``planner`` (torch FMM vs
 a scikit-fmm loop, cold and warm; the controller inside nearest-frontier episodes vs scikit-fmm at every
 step, and the whole low-level pipeline's env-steps/s), ``completion`` (completion + confidence nets per
-goal period for each preset, and the pipeline with completion on vs off).
+goal period for each preset, and the pipeline with completion on vs off), ``train`` (SAC: collection
+decisions/s with completion on and off, learner updates/s against a full-resolution encoder, bytes per
+stored transition, and the split of a training iteration).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from omegaconf import DictConfig
 
 from sea_torchrl.config import RunConfig, check, to_config
 
-SUITES = ("sim", "render", "mapping", "planner", "completion")
+SUITES = ("sim", "render", "mapping", "planner", "completion", "train")
 
 
 @dataclass
@@ -65,6 +67,10 @@ def run(cfg: BenchConfig) -> str:
         from sea_torchrl.benchmarks import completion
 
         return completion.run(cfg, periods=cfg.periods)
+    if cfg.suite == "train":
+        from sea_torchrl.benchmarks import train
+
+        return train.run(cfg)
     from sea_torchrl.benchmarks import fmm, planner_episodes
 
     episodes = planner_episodes.run(cfg, sizes=tuple(cfg.planner_sizes), periods=cfg.periods)
