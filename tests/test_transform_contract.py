@@ -116,7 +116,7 @@ def test_cloned_appended_and_inserted(cls):
     if cls is not SemanticMapping:  # inserted before its inputs: it says what it needs
         wrong = TransformedEnv(sim(), Compose(*[t.clone() for t in rest[::-1]]))
         wrong.insert_transform(0, make(cls))
-        with pytest.raises(RuntimeError, match=f"^{cls.__name__} needs .* before it in the same TransformedEnv"):
+        with pytest.raises(RuntimeError, match=f"^{cls.__name__} needs .* before it in the same Transformed"):
             wrong.reset()
 
 

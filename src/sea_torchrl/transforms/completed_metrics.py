@@ -45,21 +45,16 @@ class CompletedMapMetrics(AreaMetrics):
 
     Examples:
         >>> import torch
-        >>> from torchrl.envs import Compose, TransformedEnv
-        >>> from sea_torchrl.camera import Camera
+        >>> from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
+        >>> from sea_torchrl.envs import add_completion, make_low_level_env
         >>> from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet
-        >>> from sea_torchrl.sim.env import IndoorExplorationEnv
-        >>> from sea_torchrl.sim.scenes import load_split
-        >>> from sea_torchrl.transforms import ConfidenceEstimation, MapCompletion, SemanticMapping
-        >>> scenes = load_split("train", 1)
         >>> _ = torch.manual_seed(0)
-        >>> env = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=2), Compose(
-        ...     SemanticMapping(Camera(), scenes[0].resolution, map_size=256, local_size=64),
-        ...     ExplorationMetrics(), MapCompletion(CompletionNet()), ConfidenceEstimation(ConfidenceNet()),
-        ...     ConfidenceAwareFullMapper(), CompletedMapMetrics()))
+        >>> cfg = RunConfig(env=EnvConfig(num_envs=2, num_scenes=1),
+        ...                 mapping=MappingConfig(map_size=256, local_size=64))
+        >>> env = add_completion(make_low_level_env(cfg), CompletionNet(), ConfidenceNet())
         >>> td = env.reset()
-        >>> bool((td["ascc"] <= td["covc"]).all())
-        True
+        >>> bool((td["ascc"] <= td["covc"]).all()), type(env.transform[-1]).__name__
+        (True, 'CompletedMapMetrics')
     """
 
     def __init__(self) -> None:

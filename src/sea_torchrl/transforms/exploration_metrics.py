@@ -106,11 +106,12 @@ class ExplorationMetrics(AreaMetrics):
     ) -> None:
         maps, scenes = self.maps, self._scene_pool()
         scene_idx = tensordict_reset.get("scene_idx")
-        for chunk in env_chunks(len(state.areas), envs, state.areas.device):
-            idx = scene_idx[chunk]
+        device = state.areas.device
+        for chunk in env_chunks(len(state.areas), envs, device):
+            idx = scene_idx[chunk].to(scenes.semantic.device)  # the pool may live on another device
             state.ground_truth[chunk] = ground_truth_in_map_frame(
-                scenes.semantic[idx], maps.origin[chunk], maps.resolution, maps.labels.shape[-1],
-                sizes=scenes.size[idx],
+                scenes.semantic[idx].to(device), maps.origin[chunk], maps.resolution, maps.labels.shape[-1],
+                sizes=scenes.size[idx].to(device),
             )
             state.areas[chunk] = self.exact_areas(chunk)
         self._write_areas(state.areas, tensordict_reset)
