@@ -14,8 +14,9 @@ planner window (an ``M x M`` patch of the full map, fixed for the goal period):
 4. **Waypoint and action.** :func:`~sea_torchrl.planning.waypoints.short_term_goal`, then
    :func:`~sea_torchrl.planning.waypoints.heading_action`.
 
-The goal convention is :mod:`sea_torchrl.geometry`'s; ``docs/explorers.md`` has the recipe's sources
-(SemExp, Neural-SLAM) and the measurements behind the defaults below.
+The goal convention is :mod:`sea_torchrl.geometry`'s. The defaults below are also
+:class:`~sea_torchrl.config.PlannerConfig`'s (it takes them from here); ``docs/explorers.md`` has the recipe's
+sources (SemExp, Neural-SLAM) and the measurements behind them.
 
 Examples:
     >>> import math, torch
@@ -52,7 +53,7 @@ from sea_torchrl.planning.waypoints import (
     waypoint_offsets,
 )
 from sea_torchrl.planning.windows import gather_cells, gather_window, or_window
-from sea_torchrl.sim.motion import MOVE_FORWARD, TURN_LEFT
+from sea_torchrl.sim.actions import MOVE_FORWARD, TURN_LEFT
 
 #: Goal set radius, metres. Neural-SLAM plans to the goal cell itself (or the nearest free cell), SemExp to
 #: its ``disk(10)`` of 5 cm cells (0.5 m, for object goals); a quarter metre lets a goal on a thin wall

@@ -33,7 +33,8 @@ from sea_torchrl.backend import use_kernel
 from sea_torchrl.geometry import squared_cell_distances
 from sea_torchrl.planning.dilate import disk_offsets
 from sea_torchrl.planning.windows import gather_cells
-from sea_torchrl.sim.motion import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT, wrap_angle
+from sea_torchrl.sim.actions import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+from sea_torchrl.sim.motion import wrap_angle
 
 #: Collision marks span this much ahead of the agent's edge, metres: SemExp marks cells 4 to 5 cells of 5 cm
 #: ahead of its 0.18 m agent's centre (``buf = 4, length = 2``), i.e. from 2 cm to 12 cm past its edge.
