@@ -167,12 +167,13 @@ def test_every_transform_over_a_serial_env():
 
 def test_every_transform_over_a_spawned_parallel_env():
     # Workers on torch ops: no numba compile per spawned process (the kernels give the same observations).
-    workers = ParallelEnv(2, functools.partial(sim, 1, backend="torch"), mp_start_method="spawn")
+    # One worker of two envs (batch [1, 2]): the start of a spawned process is most of this test's time.
+    workers = ParallelEnv(1, functools.partial(sim, 2, backend="torch"), mp_start_method="spawn")
     env = TransformedEnv(workers, Compose(*pipeline(CompletedMapMetrics)))
     try:
         # TorchRL 0.15's ParallelEnv itself fails on an all-False "_reset" (no worker to wait for: IndexError
         # in ParallelEnv._reset); the transforms' side of it is checked over the SerialEnv above.
-        _batched_checks(env, 2, 1, all_false_reset=False)
+        _batched_checks(env, 1, 2, all_false_reset=False)
     finally:
         env.close()
 
