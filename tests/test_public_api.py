@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import importlib
 import inspect
+import re
 from pathlib import Path
 
 import pytest
@@ -53,6 +54,8 @@ def module_imports() -> dict[str, set[str]]:
                     deps.update(f"{node.module}.{a.name}" for a in node.names)
             elif isinstance(node, ast.Import):
                 deps.update(a.name for a in node.names if a.name.startswith("sea_torchrl"))
+        # importing a.b.c runs the packages a.b and a first: their __init__ modules are imported too
+        deps.update(".".join(d.split(".")[:i]) for d in list(deps) for i in range(2, d.count(".") + 1))
         graph[name] = deps
     return {k: {d for d in v if d in graph and d != k} for k, v in graph.items()}
 
@@ -83,3 +86,22 @@ def test_no_import_cycle_inside_the_package():
     for node in sorted(graph):
         if node not in state:
             visit(node)
+
+
+def test_the_architecture_page_is_the_import_graph():
+    graph = module_imports()
+    group = {m: (m.split(".")[1] if m.count(".") else m) for m in graph}
+    actual: dict[str, set[str]] = {}
+    for m, deps in graph.items():
+        actual.setdefault(group[m], set()).update(group[d] for d in deps if group[d] != group[m])
+    actual.pop("sea_torchrl", None)
+    for deps in actual.values():
+        deps.discard("sea_torchrl")
+    page = (ROOT.parent.parent / "docs" / "architecture.md").read_text()
+    documented = {}
+    for row in page.splitlines():
+        cells = [c.strip() for c in row.split(" | ")]
+        if row.startswith("| `") and len(cells) == 3:
+            name = cells[0].strip("| `")
+            documented[name] = set(re.findall(r"`(\w+)`", cells[2]))
+    assert documented == actual

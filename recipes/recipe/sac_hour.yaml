@@ -11,6 +11,7 @@ recipe:
   init_random_frames: 960
   checkpoint_every: 960
   eval_episodes: 50
+  eval_baselines: [random, nearest_frontier]
 env:
   num_envs: 8
   num_scenes: 32

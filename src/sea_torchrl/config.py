@@ -27,6 +27,7 @@ from sea_torchrl.mapping.projection import HeightBands
 from sea_torchrl.planning.controller import GOAL_RADIUS_M, PERIOD, REACH_RADIUS_M, REPLAN_INTERVAL
 from sea_torchrl.sim.scenes import SCENE_ORDERS, SPLIT_SEEDS, HouseSpec
 from sea_torchrl.sim.segmentation import SegmentationNoise
+from sea_torchrl.transforms.sea_reward import CONF_MODES
 
 DEVICES = ("cpu", "cuda")
 
@@ -134,10 +135,6 @@ class CompletionConfig:
             isinstance(self.checkpoint, str) and (self.checkpoint == "" or self.checkpoint.endswith(".pt")),
             f"checkpoint must be '' (the shipped default) or a path ending in .pt; got {self.checkpoint!r}",
         )
-
-
-#: How SEA's confidence term reads ``m_conf`` at the goal (:class:`~sea_torchrl.transforms.SEAReward`).
-CONF_MODES: tuple[str, ...] = ("uncertainty", "confidence", "gain", "off")
 
 
 @dataclass

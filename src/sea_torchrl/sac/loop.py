@@ -128,6 +128,7 @@ def updates_due(decisions: int, recipe: SACRecipe) -> int:
     """Updates that should have run after ``decisions``: ``utd`` per decision past the random warm-up.
 
     Examples:
+        >>> from sea_torchrl.sac.recipe import OptimConfig
         >>> updates_due(400, SACRecipe(init_random_frames=320, optim=OptimConfig(utd=0.5)))
         40
     """

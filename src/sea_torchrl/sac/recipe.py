@@ -19,6 +19,9 @@ from dataclasses import dataclass, field
 from sea_torchrl.config import RunConfig, check
 from sea_torchrl.runs import LOGGERS
 
+#: The explorers ``eval_baselines`` may name (``evaluate``'s policies without learning).
+EXPLORERS: tuple[str, ...] = ("random", "nearest_frontier", "utility_frontier")
+
 
 def _positive_int(owner: object, *names: str, minimum: int = 1) -> None:
     for name in names:
@@ -94,7 +97,9 @@ class SACRecipe:
     frames_per_batch: int = 16  # decisions per collector batch (a multiple of env.num_envs)
     init_random_frames: int = 320  # decisions of uniformly random goals before the policy acts
     checkpoint_every: int = 400  # decisions between state.pt checkpoints (also at the end)
-    eval_episodes: int = 8  # val episodes for the final evaluation of sac and of random goals
+    eval_episodes: int = 8  # val episodes for the final evaluation of sac and of the baselines
+    # explorers evaluated on the same val episodes, each compared with sac paired by episode (house, start)
+    eval_baselines: list[str] = field(default_factory=lambda: ["random"])
     log_every: int = 1  # collector batches between logged losses
     logger: str = "csv"  # torchrl logger: csv, tensorboard, wandb, mlflow, or "" for none
     progress: bool = True  # tqdm bars
@@ -110,6 +115,10 @@ class SACRecipe:
         )
         _positive_int(self, "init_random_frames", "stop_after", minimum=0)
         check(self.logger in LOGGERS, f"logger must be one of {LOGGERS}; got {self.logger!r}")
+        check(
+            "random" in self.eval_baselines and set(self.eval_baselines) <= set(EXPLORERS),
+            f"eval_baselines must include 'random' and name only {EXPLORERS}; got {self.eval_baselines}",
+        )
         for name in ("total_frames", "init_random_frames", "checkpoint_every"):
             value = getattr(self, name)
             check(

@@ -5,6 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import torch
+
+#: Bootstrap resamples of the paired intervals.
+RESAMPLES = 10_000
+
 #: Table headers of the metrics.
 NAMES = {"covp": "CovP", "ascp": "ASCP", "covc": "CovC", "ascc": "ASCC"}
 
@@ -54,6 +59,29 @@ def learning_curve(path: Path, history: list[dict[str, Any]], random_scores: dic
     return path
 
 
+def paired_difference(a: dict[str, Any], b: dict[str, Any], metric: str, seed: int) -> dict[str, float]:
+    """Mean of ``a - b`` over the episodes both ran (``evaluate`` JSONs of the same episodes: one per house,
+    the same start), with a 95 % percentile bootstrap interval over episodes.
+
+    Examples:
+        >>> a = {"covp": {"episodes": [3.0, 5.0, 4.0]}}
+        >>> b = {"covp": {"episodes": [1.0, 2.0, 3.0]}}
+        >>> d = paired_difference(a, b, "covp", seed=0)
+        >>> d["mean"], d["lo"] <= d["mean"] <= d["hi"]
+        (2.0, True)
+    """
+    x = torch.tensor(a[metric]["episodes"], dtype=torch.float64)
+    y = torch.tensor(b[metric]["episodes"], dtype=torch.float64)
+    if x.shape != y.shape:
+        raise ValueError(f"{metric}: {len(x)} and {len(y)} episodes: only runs of the same episodes pair")
+    diff = x - y
+    g = torch.Generator().manual_seed(seed)
+    idx = torch.randint(0, len(diff), (RESAMPLES, len(diff)), generator=g)
+    boot = diff[idx].mean(1)
+    lo, hi = torch.quantile(boot, torch.tensor([0.025, 0.975], dtype=torch.float64)).tolist()
+    return {"mean": float(diff.mean()), "lo": lo, "hi": hi, "episodes": len(diff)}
+
+
 def markdown(result: dict[str, Any], scores: dict[str, dict[str, Any]], metrics: tuple[str, ...]) -> str:
     """``report.md``: the run's counters, and SAC against random goals on the val episodes."""
     shown = [m for m in metrics if m in scores["sac"]]
@@ -72,5 +100,17 @@ def markdown(result: dict[str, Any], scores: dict[str, dict[str, Any]], metrics:
         lines.append(
             f"| {policy} | " + " | ".join(f"{s[m]['mean']:.2f} ± {s[m]['ci95']:.2f}" for m in shown) + " |"
         )
+    for base, diffs in result.get("paired", {}).items():
+        lines += [
+            "",
+            f"sac - {base}, paired by episode (mean, 95 % bootstrap interval over episodes):",
+            "",
+            "| metric | difference m^2 | interval | verdict |",
+            "|---|---:|---|---|",
+        ]
+        for m in shown:
+            d = diffs[m]
+            verdict = "sac better" if d["lo"] > 0 else f"{base} better" if d["hi"] < 0 else "not resolved"
+            lines.append(f"| {NAMES[m]} | {d['mean']:+.2f} | [{d['lo']:+.2f}, {d['hi']:+.2f}] | {verdict} |")
     lines += ["", "![learning curve](learning_curve.png)", ""]
     return "\n".join(lines)

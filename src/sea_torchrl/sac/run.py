@@ -19,7 +19,7 @@ from sea_torchrl.runs import Timings, log_scalars, write_json, write_text
 from sea_torchrl.sac.loop import EPISODE_KEYS, collect_and_learn
 from sea_torchrl.sac.policy_io import save_policy
 from sea_torchrl.sac.recipe import SACRecipe
-from sea_torchrl.sac.report import learning_curve, markdown
+from sea_torchrl.sac.report import learning_curve, markdown, paired_difference
 
 #: The final, frozen actor inside a run folder.
 POLICY_FILE = "policy.pt"
@@ -66,11 +66,15 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
     trained = collect_and_learn(cfg, recipe, out, timings)
     save_policy(out / POLICY_FILE, trained["actor"], recipe.policy, cfg.mapping.local_size)
     with timings("evaluate"):
-        scores = {p: evaluate_policy(cfg, recipe, out, p) for p in ("sac", "random")}
+        scores = {p: evaluate_policy(cfg, recipe, out, p) for p in ("sac", *recipe.eval_baselines)}
     history = trained["history"]
     with timings("report"):
         learning_curve(out / "learning_curve.png", history, scores["random"])
         summary = {p: {m: s[m]["mean"] for m in METRICS if m in s} for p, s in scores.items()}
+        paired = {
+            p: {m: paired_difference(scores["sac"], scores[p], m, cfg.seed) for m in METRICS}
+            for p in recipe.eval_baselines
+        }
         log_scalars(
             trained["logger"],
             {f"final/{p}_{m}": v for p, d in summary.items() for m, v in d.items()},
@@ -84,6 +88,7 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
         "wall_s": round(trained["wall_s"], 1),
         "transition_bytes": trained["transition_bytes"],
         **summary,
+        "paired": paired,
         "episodes": {"train": len(history), "eval": recipe.eval_episodes},
         "history_last": history[-8:],
         "timings": timings.summary(),
@@ -97,5 +102,5 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
 
 def headline(result: dict[str, Any]) -> dict[str, Any]:
     """The numbers ``train`` prints at the end: counters, and SAC's and random goals' val means."""
-    keys = ("decisions", "updates", "wall_s", "transition_bytes", "sac", "random")
+    keys = ("decisions", "updates", "wall_s", "transition_bytes", "sac", "random", "paired")
     return {k: result[k] for k in keys if k in result}

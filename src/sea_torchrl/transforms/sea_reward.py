@@ -8,10 +8,11 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 
-from sea_torchrl.config import CONF_MODES
 from sea_torchrl.geometry import goal_disk
 from sea_torchrl.transforms.base import EnvTransform, selected
 
+#: How the confidence term reads ``m_conf`` at the goal (the class card: ``conf_mode``).
+CONF_MODES: tuple[str, ...] = ("uncertainty", "confidence", "gain", "off")
 #: The per-term keys, in the order of the reward's sum.
 TERMS: tuple[str, ...] = ("r_cover", "r_asc", "r_conf")
 
@@ -102,7 +103,7 @@ class SEAReward(EnvTransform):
         asc_scale: factor of dASC (the paper's 2).
         area_scale: reward units per m^2 of the area terms.
         conf_scale: reward units per unit of ``c(goal)``.
-        conf_mode: one of :data:`~sea_torchrl.config.CONF_MODES`.
+        conf_mode: one of :data:`CONF_MODES`.
         goal_radius: cells, radius of the goal's disk (the controller's ``goal_radius / resolution``).
         asc_key: the accurate-coverage key: ``ascc`` (completed map) or ``ascp`` (projected map).
 
