@@ -152,7 +152,9 @@ class RewardConfig:
     eta_conf: float = 0.4  # weight of the confidence term c(goal) (paper: 0.4)
     asc_scale: float = 2.0  # the paper's doubling of dASCC, explicit
     area_scale: float = 0.25  # reward units per m^2 of dCovP and dASCC (a frontier period adds about 4 m^2)
-    conf_scale: float = 1.0  # reward units per unit of c(goal), which lies in [0, 1] ([-1, 1] for gain)
+    # reward units per unit of c(goal) (in [0, 1]; [-1, 1] for gain): 3 lifts r_conf from about 0.06 to 0.2
+    # per period, next to r_cover's 0.3-0.5 (measured: docs/sac.md, Scales)
+    conf_scale: float = 3.0
     # c(goal) from m_conf over the goal's disk: uncertainty = 1 - conf before the period (the paper's text:
     # seek uncertain areas), confidence = conf before (the literal equation), gain = conf after - before, off
     conf_mode: str = "uncertainty"

@@ -39,8 +39,17 @@ from sea_torchrl.atomic import atomic_write
 
 #: The resumable training state inside a run folder.
 STATE_FILE = "state.pt"
-#: Config keys that never change what a run computes: where it runs and where its scenes are cached.
-RUN_LOCATION_KEYS: tuple[str, ...] = ("out_dir", "env.scene_cache")
+#: Config keys that never change what a run computes: where it runs, where its scenes are cached, and how
+#: it is watched (every recipe has these fields).
+RUN_LOCATION_KEYS: tuple[str, ...] = (
+    "out_dir",
+    "env.scene_cache",
+    "recipe.stop_after",
+    "recipe.logger",
+    "recipe.log_every",
+    "recipe.progress",
+    "recipe.checkpoint_every",
+)
 #: Logger backends of :func:`torchrl.record.loggers.get_logger` ("" = no logger).
 LOGGERS: tuple[str, ...] = ("csv", "tensorboard", "wandb", "mlflow", "")
 

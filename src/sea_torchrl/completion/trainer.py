@@ -298,11 +298,6 @@ def load_state(
 #: Config keys of this recipe that change how a run is watched or stored, not what it computes (ignored
 #: when resuming; :data:`~sea_torchrl.runs.RUN_LOCATION_KEYS` are ignored too).
 NON_RESULT_KEYS = (
-    "recipe.stop_after",
-    "recipe.logger",
-    "recipe.log_every",
-    "recipe.progress",
-    "recipe.checkpoint_every",
     "recipe.eval_batch_size",
     "recipe.data.cache_dir",
     "recipe.export",

@@ -54,15 +54,9 @@ from sea_torchrl.sac.networks import make_actor_critic
 from sea_torchrl.sac.policy_io import GOAL_SPEC, make_policy_modules
 from sea_torchrl.sac.recipe import SACRecipe
 
-#: Config keys that change how a run is watched or stored, not what it computes (ignored when resuming).
-NON_RESULT_KEYS = (
-    "recipe.stop_after",
-    "recipe.logger",
-    "recipe.log_every",
-    "recipe.progress",
-    "recipe.checkpoint_every",
-    "recipe.eval_episodes",
-)
+#: Config keys of this recipe that do not change what training computes (ignored when resuming, with
+#: :data:`~sea_torchrl.runs.RUN_LOCATION_KEYS`): the final evaluation's size and baselines.
+NON_RESULT_KEYS = ("recipe.eval_episodes", "recipe.eval_baselines")
 #: Per-episode values kept in the history (and in the learning curve).
 EPISODE_KEYS = ("covp", "ascp", "covc", "ascc")
 #: The reward's terms, logged per batch.

@@ -126,7 +126,7 @@ class SEAReward(EnvTransform):
         eta_conf: float = 0.4,
         asc_scale: float = 2.0,
         area_scale: float = 0.25,
-        conf_scale: float = 1.0,
+        conf_scale: float = 3.0,
         conf_mode: str = "uncertainty",
         goal_radius: float = 0.0,
         asc_key: str = "ascc",
