@@ -93,11 +93,11 @@ class SACRecipe:
     """``recipe=sac``: collect goal periods with TorchRL's Collector, learn with SACLoss, evaluate on val."""
 
     name: str = "sac"  # the recipe's file name under recipes/recipe/ (sac or sac_hour)
-    total_frames: int = 960  # outer decisions (goal periods) collected over all envs
+    total_frames: int = 480  # outer decisions (goal periods) collected over all envs
     frames_per_batch: int = 16  # decisions per collector batch (a multiple of env.num_envs)
-    init_random_frames: int = 192  # decisions of uniformly random goals before the policy acts
-    checkpoint_every: int = 320  # decisions between state.pt checkpoints (also at the end)
-    eval_episodes: int = 8  # val episodes for the final evaluation of sac and of the baselines
+    init_random_frames: int = 96  # decisions of uniformly random goals before the policy acts
+    checkpoint_every: int = 160  # decisions between state.pt checkpoints (also at the end)
+    eval_episodes: int = 6  # val episodes for the final evaluation of sac and of the baselines
     # explorers evaluated on the same val episodes, each compared with sac paired by episode (house, start)
     eval_baselines: list[str] = field(default_factory=lambda: ["random"])
     log_every: int = 1  # collector batches between logged losses
