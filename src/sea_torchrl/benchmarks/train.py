@@ -55,7 +55,9 @@ def collection_rate(cfg: RunConfig, recipe: SACRecipe, batches: int) -> tuple[fl
     return rate, data.reshape(-1)
 
 
-def random_batch(learner: Learner, channels: int, grid: int, b: int) -> TensorDict:
+def random_batch(channels: int, grid: int, b: int) -> TensorDict:
+    """A batch of ``b`` transitions with uniform features, for timing the learner."""
+
     def obs() -> dict:
         return {"features": torch.rand(b, channels, grid, grid), "pose_features": torch.rand(b, 4)}
 
@@ -201,7 +203,7 @@ def run(cfg: RunConfig, batches: int = 3) -> str:
     learner = Learner(on_cfg, recipe)
     p = recipe.policy
     channels, grid = map_channels(p.use_cmplt, p.use_conf), cfg.mapping.local_size // p.block
-    upd = {b: update_seconds(learner, random_batch(learner, channels, grid, b), 5) for b in (64, 256)}
+    upd = {b: update_seconds(learner, random_batch(channels, grid, b), 5) for b in (64, 256)}
     naive = naive_update_seconds(p.hidden, 64, 2, cfg.mapping.local_size)
 
     learner.features(data["next"])

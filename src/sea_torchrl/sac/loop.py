@@ -223,7 +223,8 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
             decisions += data.numel()
             with timings("extend"):
                 rb.extend(data.select(*STORED_KEYS))
-            history.extend(episode_rows(data, decisions, random))
+            ended = episode_rows(data, decisions, random)
+            history.extend(ended)
             losses = []
             with timings("update"):
                 while updates < updates_due(decisions, recipe):
@@ -248,12 +249,9 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
                         }
                     )
                     log_scalars(logger, values, decisions)
-                    for row in (r for r in history if r["decisions"] == decisions):
-                        log_scalars(
-                            logger,
-                            {f"episode/{k}": row[k] for k in ("return", *EPISODE_KEYS) if k in row},
-                            decisions,
-                        )
+                for row in ended:  # every episode is logged, whatever log_every
+                    episode = {f"episode/{k}": row[k] for k in ("return", *EPISODE_KEYS) if k in row}
+                    log_scalars(logger, episode, decisions)
                 last = next((r["return"] for r in reversed(history)), float("nan"))
                 bar.update(data.numel())
                 bar.set_postfix_str(f"{decisions / max(wall, 1e-9):.1f} dec/s, last return {last:.2f}")

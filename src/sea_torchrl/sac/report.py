@@ -7,6 +7,8 @@ from typing import Any
 
 import torch
 
+from sea_torchrl.atomic import atomic_write
+
 #: Bootstrap resamples of the paired intervals.
 RESAMPLES = 10_000
 
@@ -52,10 +54,8 @@ def learning_curve(path: Path, history: list[dict[str, Any]], random_scores: dic
         ax.legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
     plt.close(fig)
-    tmp.replace(path)
     return path
 
 
