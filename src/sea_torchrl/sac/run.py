@@ -94,10 +94,9 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
         "timings": timings.summary(),
         "config": {**asdict(cfg), "recipe": asdict(recipe)},
     }
-    result["summary"] = headline(result)
     write_json(metrics_path, result)
     write_text(out / "report.md", markdown(result, scores, EPISODE_KEYS))
-    return result
+    return {**result, "summary": headline(result)}  # what train prints; metrics.json holds the rest once
 
 
 def headline(result: dict[str, Any]) -> dict[str, Any]:
