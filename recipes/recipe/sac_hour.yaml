@@ -12,6 +12,8 @@ recipe:
   checkpoint_every: 960
   eval_episodes: 50
   eval_baselines: [random, nearest_frontier]
+  optim:
+    utd: 1.0
 env:
   num_envs: 8
   num_scenes: 32

@@ -3,8 +3,8 @@ two Q networks, each with its own small encoder of the pooled local maps and the
 
 The encoder (:class:`MapEncoder`) reads ``features`` (B, C, S, S) (:mod:`sea_torchrl.sac.features`): a
 1x1 convolution (the class embedding, applied to block fractions it equals embedding then pooling), two
-3x3 stride-2 convolutions, and a linear layer, joined with an MLP of ``pose_features``. No batch norm: the
-critics are vmapped by ``SACLoss``.
+3x3 stride-2 convolutions (widths :data:`ENCODER_WIDTHS`), and a linear layer, joined with an MLP of
+``pose_features``. No batch norm: the critics are vmapped by ``SACLoss``.
 
 Examples:
     >>> import torch
@@ -28,6 +28,9 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 
 from sea_torchrl.sac.features import POSE_FEATURES
 
+#: Output channels of the encoder's 1x1 class embedding and its two stride-2 3x3 convolutions.
+ENCODER_WIDTHS = (16, 16, 32)
+
 
 class MapEncoder(nn.Module):
     """``(features (B, C, S, S), pose_features (B, 4)[, goal (B, 2)]) -> (B, hidden)`` float32.
@@ -43,18 +46,20 @@ class MapEncoder(nn.Module):
         super().__init__()
         if grid % 4:
             raise ValueError(f"grid must be divisible by 4 (two stride-2 convolutions); got {grid}")
-        embed = 32
+        # Widths 16-16-32: the convolutions are most of an update's time (three encoders, forward and
+        # backward); 32-32-64 measured 229 ms per update at batch 64, these 128 ms (bench suite=train).
+        embed, mid, out = ENCODER_WIDTHS
         self.maps = nn.Sequential(
             nn.Conv2d(channels, embed, 1),
             nn.ReLU(),
-            nn.Conv2d(embed, 32, 3, stride=2, padding=1),
+            nn.Conv2d(embed, mid, 3, stride=2, padding=1),
             nn.ReLU(),
-            nn.Conv2d(32, 64, 3, stride=2, padding=1),
+            nn.Conv2d(mid, out, 3, stride=2, padding=1),
             nn.ReLU(),
             nn.Flatten(),
         )
         self.pose = nn.Sequential(nn.Linear(POSE_FEATURES + extra, 64), nn.ReLU())
-        self.head = nn.Sequential(nn.Linear(64 * (grid // 4) ** 2 + 64, hidden), nn.ReLU())
+        self.head = nn.Sequential(nn.Linear(out * (grid // 4) ** 2 + 64, hidden), nn.ReLU())
 
     def forward(self, features: torch.Tensor, pose: torch.Tensor, *extra: torch.Tensor) -> torch.Tensor:
         lead = features.shape[:-3]

@@ -58,7 +58,10 @@ class OptimConfig:
     utd: float = 0.5  # updates per collected decision, once the random warm-up is over
     gamma: float = 0.95  # discount per goal period (an episode is 20 periods: horizon about one episode)
     tau: float = 0.005  # SoftUpdate rate of the target critics (eps = 1 - tau)
-    alpha_init: float = 1.0  # initial temperature (learned; target entropy "auto" = -2 for the 2-D goal)
+    # Initial temperature (learned; target entropy "auto" = -2 for the 2-D goal). Not sota SAC's 1.0: a
+    # period's reward is about 0.5-1 (docs/sac.md), so at 1.0 the entropy bonus matched the reward, and
+    # 192 updates moved alpha only to 0.945 (the default run before this change).
+    alpha_init: float = 0.1
     weight_decay: float = 0.0  # Adam L2 weight decay
     max_grad_norm: float = 10.0  # gradient norm clip per update (0 = none)
 
