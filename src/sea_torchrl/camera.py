@@ -86,3 +86,60 @@ def pixel_ray_slopes(
     cols = torch.arange(camera.image_width, dtype=torch.float32, device=device) + 0.5
     rows = torch.arange(camera.image_height, dtype=torch.float32, device=device) + 0.5
     return (camera.cx - cols) / camera.fx, (camera.cy - rows) / camera.fy
+
+
+def view_geometry(depth: torch.Tensor, camera: Camera) -> tuple[torch.Tensor, torch.Tensor]:
+    """Range and obliquity of the surface seen by each pixel, from a depth image alone.
+
+    The surface normal comes from the depth image's central differences (one-sided where a neighbour is
+    missing or off the image). With ``r = (1, a, b)`` a pixel's ray (:func:`pixel_ray_slopes`), ``z`` its
+    forward depth and ``p = dz/da``, ``q = dz/db`` the depth derivatives per unit slope, the normal of the
+    surface ``z * r`` is parallel to ``(z + p a + q b, -p, -q)`` and meets the ray with
+    ``cos = z / (|(z + p a + q b, -p, -q)| |r|)``: 1 head-on, 0 grazing. A frontal wall gives the ray's
+    off-axis cosine, the floor the sine of the ray's depression. Depth edges (an object in front of a
+    wall) read as grazing: a segmenter errs there too.
+
+    Args:
+        depth: (N, 1, h, w) float32 forward depth, metres, 0 = no reading; ``h, w`` the camera's.
+        camera: the intrinsics.
+
+    Returns:
+        ``(range, cos)``: (N, h, w) float32 each: distance along the ray, metres (0 where no reading), and
+        the cosine of the angle between the ray and the surface normal, in [0, 1] (0 where no reading).
+
+    Examples:
+        >>> cam = Camera(image_width=4, image_height=4, hfov_deg=90.0)
+        >>> rng, cos = view_geometry(torch.full((1, 1, 4, 4), 2.0), cam)  # a frontal wall at 2 m
+        >>> round(float(rng[0, 1, 1]), 4), round(float(cos[0, 1, 1]), 4)  # ray slopes (0.25, 0.25)
+        (2.1213, 0.9428)
+    """
+    if not (isinstance(depth, torch.Tensor) and depth.dtype == torch.float32 and depth.ndim == 4
+            and tuple(depth.shape[1:]) == (1, camera.image_height, camera.image_width)):
+        raise ValueError(
+            f"depth must be (N, 1, {camera.image_height}, {camera.image_width}) float32; got "
+            f"{getattr(depth, 'dtype', type(depth))} {tuple(getattr(depth, 'shape', ()))}"
+        )
+    a, b = pixel_ray_slopes(camera, device=depth.device)
+    z = depth[:, 0]
+    valid = z > 0
+    ray = torch.sqrt(1.0 + a[None, None, :] ** 2 + b[None, :, None] ** 2)
+    p = _slope_derivative(z, valid, -1, 1.0 / camera.fx)  # along columns: a falls by 1 / fx per pixel
+    q = _slope_derivative(z, valid, -2, 1.0 / camera.fy)
+    normal = torch.sqrt((z + p * a[None, None, :] + q * b[None, :, None]) ** 2 + p * p + q * q)
+    cos = torch.where(valid, z / (normal * ray).clamp(min=1e-12), 0.0).clamp_(max=1.0)
+    return torch.where(valid, z * ray, 0.0), cos
+
+
+def _slope_derivative(z: torch.Tensor, valid: torch.Tensor, dim: int, step: float) -> torch.Tensor:
+    """``dz / d(slope)`` along ``dim`` of (N, h, w) depths: central differences over valid neighbours,
+    one-sided where one is missing, 0 where both are; the slope falls by ``step`` per pixel."""
+    n = z.shape[dim]
+    idx = torch.arange(n, device=z.device)
+    before, after = (idx - 1).clamp(min=0), (idx + 1).clamp(max=n - 1)
+    zb, za = z.index_select(dim, before), z.index_select(dim, after)
+    vb = valid.index_select(dim, before) & (before != idx).view(*([-1] if dim == -1 else [-1, 1]))
+    va = valid.index_select(dim, after) & (after != idx).view(*([-1] if dim == -1 else [-1, 1]))
+    zb, za = torch.where(vb, zb, z), torch.where(va, za, z)
+    pixels = vb.to(z.dtype) + va.to(z.dtype)
+    # The slope decreases with the index, so dz/d(slope) = -(dz/d(index)) / step.
+    return torch.where(pixels > 0, (zb - za) / (pixels * step).clamp(min=step), 0.0)
