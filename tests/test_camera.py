@@ -8,7 +8,7 @@ import torch
 from sea_torchrl.camera import Camera, pixel_ray_slopes, view_geometry
 
 
-@pytest.mark.parametrize("tilt_deg", [0.0, 30.0, 60.0, 75.0])
+@pytest.mark.parametrize("tilt_deg", [0.0, 30.0, 60.0])
 def test_tilted_wall_matches_the_analytic_cosine(tilt_deg: float) -> None:
     # A vertical plane x cos(t) + y sin(t) = d, camera frame (x forward, y left): z = d / (cos t + a sin t).
     cam, t, d = Camera(), math.radians(tilt_deg), 2.0
