@@ -25,6 +25,9 @@ from sea_torchrl.sim.scene import DEFAULT_AGENT_RADIUS, DEFAULT_STEP_HEIGHT, Sce
 from sea_torchrl.sim.scenes import SCENE_ORDERS
 from sea_torchrl.sim.segmentation import SegmentationNoise, corrupt_observation
 
+#: Offset of the episode-seed generator's seed from the env's seed (the noise generator takes seed + 1).
+EPISODE_SEED_STREAM = 2
+
 
 class IndoorExplorationEnv(EnvBase):
     """Batched egocentric exploration of 2.5-D houses.
@@ -43,8 +46,10 @@ class IndoorExplorationEnv(EnvBase):
       reward transforms stacked on this env.
     - termination: never ``terminated``; ``truncated`` (and ``done``) after ``max_steps`` steps.
     - reset: each reset env draws a scene of its pool (``scene_order``) and a uniformly random navigable
-      start with a uniform heading, or ``start_pose``; ``"_reset"`` resets only the masked envs (an
-      all-False mask changes nothing) and ``"_step"`` steps only the masked envs (likewise).
+      start with a uniform heading, or ``start_pose``, and an ``episode_seed`` (:attr:`episode_seed`, which
+      keys the noise): the reset tensordict's ``"episode_seed"`` entry, (N,) int64, where it has one, else a
+      draw from the env's seed; ``"_reset"`` resets only the masked envs (an all-False mask changes nothing)
+      and ``"_step"`` steps only the masked envs (likewise).
 
     The ground truth stays out of the observations: :attr:`scenes` (the padded scene batch) and
     :attr:`scene_idx` (each env's scene) serve metrics.
@@ -139,6 +144,8 @@ class IndoorExplorationEnv(EnvBase):
         self.pose = torch.zeros(n, 3, device=self.device)
         self.scene_idx = torch.zeros(n, dtype=torch.long, device=self.device)
         self.step_count = torch.zeros(n, dtype=torch.long, device=self.device)
+        # Keys the observation noise's random streams (with step_count): set at each env's reset.
+        self.episode_seed = torch.zeros(n, dtype=torch.long, device=self.device)
         self._resets = torch.zeros(n, dtype=torch.long, device=self.device)
         self._last_depth: torch.Tensor | None = None
         self._last_semantic: torch.Tensor | None = None
@@ -196,6 +203,8 @@ class IndoorExplorationEnv(EnvBase):
         # images are.
         self._rng = torch.Generator().manual_seed(seed)
         self._noise_rng = torch.Generator(device=self.device).manual_seed(seed + 1)
+        # Episode seeds from a generator of their own, so that the scene and start draws stay as they were.
+        self._episode_rng = torch.Generator().manual_seed(seed + EPISODE_SEED_STREAM)
 
     # ------------------------------------------------------------------------------------------------ core
     def _observe(self, envs: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -224,12 +233,27 @@ class IndoorExplorationEnv(EnvBase):
             self.pose[envs] = torch.cat((xy, theta[:, None]), -1)
         self.step_count[envs] = 0
 
+    def _set_episode_seeds(self, tensordict: TensorDictBase | None, envs: torch.Tensor) -> None:
+        """``episode_seed`` of the envs indexed by ``envs``: the reset tensordict's ``"episode_seed"`` entry
+        ((N,) int64, read for those envs only) where it has one, else a draw from the env's seed."""
+        n = self.batch_size[0]
+        given = None if tensordict is None else tensordict.get("episode_seed", None)
+        if given is None:
+            seeds = torch.randint(2**63 - 1, (len(envs),), generator=self._episode_rng)
+        elif not (isinstance(given, torch.Tensor) and given.dtype == torch.int64 and given.numel() == n):
+            raise ValueError(f"the reset entry 'episode_seed' must be a ({n},) int64 tensor; got "
+                             f"{getattr(given, 'dtype', type(given))} {tuple(getattr(given, 'shape', ()))}")
+        else:
+            seeds = given.reshape(n).to(self.device)[envs]
+        self.episode_seed[envs] = seeds.to(self.device)
+
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.batch_size[0]
         # The first reset draws every env, whatever the mask: none has an observation yet.
         envs = reset_envs(tensordict if self._last_depth is not None else None, n, self.device)
         if len(envs):  # an all-False mask (collectors send one) draws and renders nothing
             self._draw_episodes(envs)
+            self._set_episode_seeds(tensordict, envs)
             depth, semantic = self._observe(envs)
             if self._last_depth is None or len(envs) == n:
                 self._last_depth, self._last_semantic = depth, semantic
