@@ -1,4 +1,5 @@
-# python -m sea_torchrl.evaluate policy=<random|nearest_frontier|utility_frontier> split=val episodes=20
+# python -m sea_torchrl.evaluate policy=<random|nearest_frontier|utility_frontier|confidence_frontier|sac>
+#   split=val episodes=20 (confidence_frontier: completion.enabled=true)
 defaults:
   - evaluate_schema
   - env: indoor

@@ -9,9 +9,12 @@ from tensordict import TensorDict
 from sea_torchrl.geometry import goal_to_cell
 from sea_torchrl.planning.controller import FMMController
 from sea_torchrl.planning.frontier import (
+    ConfidenceFrontier,
     NearestFrontier,
     RandomGoal,
     UtilityFrontier,
+    _square_means,
+    confidence_frontier_cell,
     disk_counts,
     frontier_mask,
     nearest_frontier_cell,
@@ -143,6 +146,89 @@ def test_disk_counts_equal_brute_force():
             assert counts[n, k] == (mask[n] & inside).sum()
 
 
+def _two_frontiers(unsure: str):
+    """A 21 x 21 map explored between columns 5 and 15, the agent at (10, 10): two frontiers 5 cells away,
+    columns 5 and 15. The completed map is sure (m_conf 0.8) of the unknown cells of one side and unsure
+    (0.2) of the ``unsure`` side's."""
+    explored = torch.zeros(1, 21, 21, dtype=torch.bool)
+    explored[0, :, 5:16] = True
+    m_conf = torch.ones(1, 21, 21)
+    m_conf[0, :, :5] = 0.2 if unsure == "west" else 0.8
+    m_conf[0, :, 16:] = 0.2 if unsure == "east" else 0.8
+    return explored, torch.zeros_like(explored), torch.tensor([[10, 10]]), m_conf
+
+
+@pytest.mark.parametrize("unsure", ["west", "east"])
+def test_confidence_frontier_picks_the_less_confident_of_two_equidistant_frontiers(unsure):
+    explored, obstacle, agent, m_conf = _two_frontiers(unsure)
+    near, _ = nearest_frontier_cell(explored, obstacle, agent)
+    assert near.tolist() == [[10, 5]]  # equal distances: nearest frontier takes the first cell, the west one
+    # The mean of 1 - m_conf over the 5 x 5 square of each: 2 of its 5 columns unknown, so 2 * 0.8 / 5 =
+    # 0.32 on the unsure side, 0.08 on the other; scores 5 - 2 * 0.32 = 4.36 against 4.84.
+    cell, found = confidence_frontier_cell(explored, obstacle, agent, m_conf, weight=2.0, radius=2)
+    assert bool(found) and cell.tolist() == [[10, 5 if unsure == "west" else 15]]
+    # The module, with weight and radius in metres: the same cell's centre.
+    module = ConfidenceFrontier(RES, agent_radius=0.0, min_distance=0.0, weight=0.2, radius=0.2)
+    td = _td(explored, obstacle, agent).set("m_conf", m_conf)
+    assert torch.equal(goal_to_cell(module(td)["goal"], 21), cell)
+
+
+def test_confidence_frontier_trades_confidence_against_distance():
+    explored, obstacle, _, m_conf = _two_frontiers("east")
+    agent = torch.tensor([[10, 9]])  # now 4 cells from the west frontier, 6 from the east one
+    # u east = 0.8 * 2 / 5 = 0.32 and u west = 0.2 * 2 / 5 = 0.08 over the 5-column square: east wins when
+    # weight * (0.32 - 0.08) > 2 cells of extra path, i.e. weight > 8.33.
+    for weight, col in ((8.0, 5), (9.0, 15)):
+        cell, _ = confidence_frontier_cell(explored, obstacle, agent, m_conf, weight=weight, radius=2)
+        assert cell[0, 1] == col, weight
+    # weight 0 is nearest frontier, on random maps too.
+    explored, obstacle, agent = _random_maps(12, seed=7)
+    m_conf = torch.rand(explored.shape, generator=torch.Generator().manual_seed(2))
+    zero = confidence_frontier_cell(explored, obstacle, agent, m_conf, weight=0.0, radius=3, dilation=1,
+                                    min_cells=3.0)
+    near = nearest_frontier_cell(explored, obstacle, agent, dilation=1, min_cells=3.0)
+    assert torch.equal(zero[0], near[0]) and torch.equal(zero[1], near[1])
+
+
+def test_confidence_frontier_on_random_maps_batched_backends_and_without_m_conf():
+    explored, obstacle, agent = _random_maps(12, seed=8)
+    m_conf = torch.rand(explored.shape, generator=torch.Generator().manual_seed(3))
+    kw = dict(weight=6.0, radius=3, dilation=1, min_cells=3.0)
+    cells, found = confidence_frontier_cell(explored, obstacle, agent, m_conf, **kw)
+    assert found.sum() >= 10 and frontier_mask(explored, obstacle)[torch.arange(12), cells[:, 0],
+                                                                        cells[:, 1]][found].all()
+    for i in range(12):
+        one, ok = confidence_frontier_cell(explored[i:i + 1], obstacle[i:i + 1], agent[i:i + 1],
+                                           m_conf[i:i + 1], **kw)
+        assert torch.equal(one[0], cells[i]) and bool(ok) == bool(found[i])
+    td = _td(explored, obstacle, agent).set("m_conf", m_conf)
+    goals = [ConfidenceFrontier(RES, seed=1, backend=b)(td.clone())["goal"] for b in ("torch", "kernel")]
+    assert torch.equal(goals[0], goals[1])
+    # Without m_conf (completion off) it is nearest frontier, fallback goals included.
+    plain = ConfidenceFrontier(RES, seed=4)(td.exclude("m_conf"))["goal"]
+    assert torch.equal(plain, NearestFrontier(RES, seed=4)(td.exclude("m_conf"))["goal"])
+
+
+def test_square_means_equal_brute_force():
+    values = torch.rand(2, 7, 9, generator=torch.Generator().manual_seed(4))
+    means = _square_means(values, 2)
+    for n in range(2):
+        for r in range(7):
+            for c in range(9):
+                window = values[n, max(r - 2, 0):r + 3, max(c - 2, 0):c + 3].double()
+                assert math.isclose(means[n, r, c], window.mean(), rel_tol=1e-12)
+
+
+def test_confidence_frontier_refuses_bad_input():
+    explored, obstacle, agent, m_conf = _two_frontiers("west")
+    with pytest.raises(ValueError, match="m_conf must be"):
+        confidence_frontier_cell(explored, obstacle, agent, m_conf[:, :5], weight=1.0, radius=1)
+    with pytest.raises(ValueError, match="weight must be"):
+        confidence_frontier_cell(explored, obstacle, agent, m_conf, weight=-1.0, radius=1)
+    with pytest.raises(ValueError, match="radius must be"):
+        ConfidenceFrontier(RES, radius=-0.1)
+
+
 def test_fallback_and_random_goals_are_seeded():
     explored = torch.ones(3, 16, 16, dtype=torch.bool)  # nothing left to explore
     td = _td(explored, torch.zeros_like(explored), torch.full((3, 2), 8))
@@ -181,3 +267,23 @@ def test_nearest_frontier_explores_in_the_closed_loop(two_rooms):
         td = env.step(td)["next"]
         area.append(td["m_explored"].flatten(1).sum(1))
     assert (area[-1] > area[0]).all()
+
+
+def test_evaluate_runs_confidence_frontier_with_completion_and_refuses_it_without(tmp_path, monkeypatch):
+    from sea_torchrl.config import CompletionConfig, EnvConfig, MappingConfig
+    from sea_torchrl.evaluate import EvaluateConfig, make_policy, run_episodes
+    from sea_torchrl.planning import frontier
+
+    calls, scored = [], frontier.confidence_frontier_cell
+    monkeypatch.setattr(frontier, "confidence_frontier_cell",
+                        lambda *a, **k: calls.append(1) or scored(*a, **k))
+
+    with pytest.raises(ValueError, match="needs completion.enabled=true"):
+        EvaluateConfig(policy="confidence_frontier")
+    cfg = EvaluateConfig(policy="confidence_frontier", episodes=1, out_dir=str(tmp_path),
+                         env=EnvConfig(num_envs=1, max_steps=50, num_scenes=1),
+                         mapping=MappingConfig(map_size=512), completion=CompletionConfig(enabled=True))
+    assert isinstance(make_policy(cfg, RES), ConfidenceFrontier)
+    curves = run_episodes(cfg)
+    assert curves["covc"].shape == (1, 2) and (curves["covp"][:, 1] >= curves["covp"][:, 0]).all()
+    assert len(calls) == 2  # m_conf reached the explorer at both periods: it is an observation there

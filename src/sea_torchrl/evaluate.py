@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from sea_torchrl.config import RunConfig, check, to_config
 
-POLICIES = ("random", "nearest_frontier", "utility_frontier", "sac")
+POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "sac")
 METRICS = ("covp", "ascp")
 #: Reported too when ``completion.enabled``: the same metrics on the completed map M_cmplt.
 COMPLETED_METRICS = ("covc", "ascc")
@@ -53,6 +53,11 @@ class EvaluateConfig(RunConfig):
         check(self.policy in POLICIES, f"policy must be one of {POLICIES}; got {self.policy!r}")
         check(self.episodes >= 1, f"episodes must be >= 1; got {self.episodes}")
         check(
+            self.policy != "confidence_frontier" or self.completion.enabled,
+            "policy=confidence_frontier reads m_conf: it needs completion.enabled=true (without it, it is "
+            "policy=nearest_frontier)",
+        )
+        check(
             (self.policy == "sac") == bool(self.checkpoint),
             f"checkpoint goes with policy=sac (checkpoint=<out_dir>/policy.pt), and only with it; got "
             f"policy={self.policy!r}, checkpoint={self.checkpoint!r}",
@@ -64,7 +69,7 @@ ConfigStore.instance().store(name="evaluate_schema", node=EvaluateConfig)
 
 def make_policy(cfg: EvaluateConfig, resolution: float):
     """The explorer module that writes ``goal`` for ``cfg.policy``."""
-    from sea_torchrl.planning.frontier import NearestFrontier, RandomGoal, UtilityFrontier
+    from sea_torchrl.planning.frontier import ConfidenceFrontier, NearestFrontier, RandomGoal, UtilityFrontier
 
     agent = cfg.env.house.agent_radius
     if cfg.policy == "sac":
@@ -73,6 +78,8 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
         return RandomGoal(seed=cfg.seed)
     if cfg.policy == "nearest_frontier":
         return NearestFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
+    if cfg.policy == "confidence_frontier":
+        return ConfidenceFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
     return UtilityFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
 
 

@@ -5,7 +5,7 @@
 - :class:`FMMController` (:mod:`~sea_torchrl.planning.controller`): a long-term ``goal`` to low-level
   actions, for ``ClosedLoopMultiAction``; its pure steps in :mod:`~sea_torchrl.planning.waypoints`,
   :mod:`~sea_torchrl.planning.windows` and :mod:`~sea_torchrl.planning.dilate`;
-- :class:`RandomGoal`, :class:`NearestFrontier`, :class:`UtilityFrontier`
+- :class:`RandomGoal`, :class:`NearestFrontier`, :class:`UtilityFrontier`, :class:`ConfidenceFrontier`
   (:mod:`~sea_torchrl.planning.frontier`): goals without learning; :class:`BouncePolicy`: actions without
   a map.
 
@@ -31,9 +31,11 @@ from sea_torchrl.planning.controller import (
 from sea_torchrl.planning.dilate import dilate_disk, disk_offsets, stamp_new_obstacles
 from sea_torchrl.planning.fmm import fmm_distance
 from sea_torchrl.planning.frontier import (
+    ConfidenceFrontier,
     NearestFrontier,
     RandomGoal,
     UtilityFrontier,
+    confidence_frontier_cell,
     disk_counts,
     frontier_mask,
     geodesic_from,
@@ -54,12 +56,14 @@ __all__ = [
     "REACHED",
     "UNREACHABLE",
     "BouncePolicy",
+    "ConfidenceFrontier",
     "ControllerState",
     "FMMController",
     "NearestFrontier",
     "RandomGoal",
     "UtilityFrontier",
     "collision_cells",
+    "confidence_frontier_cell",
     "dilate_disk",
     "disk_counts",
     "disk_offsets",

@@ -1,6 +1,6 @@
 """Heuristic explorers: policies that write a long-term ``goal`` from the local maps, without learning.
 
-All three read the local crops that ``SemanticMapping`` writes and return ``goal`` (N, 2) float32 in
+All four read the local crops that ``SemanticMapping`` writes and return ``goal`` (N, 2) float32 in
 [-1, 1]^2 in the goal convention of :mod:`sea_torchrl.geometry`:
 
 - :class:`RandomGoal`: uniform over the local map (the paper's random baseline).
@@ -10,10 +10,13 @@ All three read the local crops that ``SemanticMapping`` writes and return ``goal
 - :class:`UtilityFrontier`: frontier clusters (frontier cells grouped on a coarse grid) scored by the unknown
   area within sensor range of the cluster over the path cost to it: the information-gain-over-cost utility
   that TARE and ARiADNE refine.
+- :class:`ConfidenceFrontier`: nearest frontier toward low-confidence areas: the frontier cell of lowest path
+  length minus a weight times the mean unconfidence ``1 - m_conf`` of the completed map around it (a
+  control for SEA's confidence reward; nearest frontier where there is no ``m_conf``).
 
 Each falls back to a random goal where its map has no reachable frontier. The functional core
 (:func:`frontier_mask`, :func:`geodesic_from`, :func:`disk_counts`, :func:`nearest_frontier_cell`,
-:func:`utility_frontier_cell`) works on anyone's (N, M, M) maps.
+:func:`utility_frontier_cell`, :func:`confidence_frontier_cell`) works on anyone's (N, M, M) maps.
 
 Examples:
     >>> import torch
@@ -52,6 +55,14 @@ CLUSTER_SIZE_M = 1.0
 #: Path costs below this count as this, metres, so that a cluster beside the agent does not win on a
 #: vanishing cost alone.
 COST_FLOOR_M = 1.0
+#: Path length, metres, that a frontier cell with no confidence at all around it (mean ``1 - m_conf`` = 1)
+#: saves over one with full confidence: :class:`ConfidenceFrontier` takes a detour of up to this to look at
+#: less certain cells. Chosen, not tuned: a little under the 2.5 m minimum frontier distance, so that the
+#: path still matters as much as the confidence.
+CONFIDENCE_WEIGHT_M = 2.0
+#: Half side of the square around a frontier cell over which :class:`ConfidenceFrontier` averages
+#: ``1 - m_conf``, metres: the 2 m square the agent sees from close by once there (the depth range is 5 m).
+CONFIDENCE_RADIUS_M = 1.0
 
 
 # ------------------------------------------------------------------------------------------ functional core
@@ -144,9 +155,10 @@ def disk_counts(mask: torch.Tensor, cells: torch.Tensor, radius: int) -> torch.T
     return total.sum(-1)
 
 
-def _first_frontier(distance: torch.Tensor, frontier: torch.Tensor,
-                    min_cells: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per map, the reachable frontier cell of lowest ``distance``, preferring those at ``>= min_cells``.
+def _first_frontier(distance: torch.Tensor, frontier: torch.Tensor, min_cells: float,
+                    score: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per map, the reachable frontier cell of lowest ``score`` (default: ``distance``), preferring those at
+    ``distance >= min_cells``.
 
     Returns ``(row, col)`` (N, 2) int64 and found (N,) bool."""
     n, h, w = distance.shape
@@ -154,7 +166,7 @@ def _first_frontier(distance: torch.Tensor, frontier: torch.Tensor,
     far = reach & (distance >= min_cells)
     use_far = far.flatten(1).any(1)
     cand = torch.where(use_far[:, None, None], far, reach)
-    flat = torch.where(cand, distance, math.inf).flatten(1).argmin(1)
+    flat = torch.where(cand, distance if score is None else score, math.inf).flatten(1).argmin(1)
     found = cand.flatten(1).any(1)
     return torch.stack((flat // w, flat % w), -1), found
 
@@ -249,6 +261,69 @@ def utility_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_
     return view[batch, best], has.any(1)
 
 
+def _square_means(values: torch.Tensor, radius: int) -> torch.Tensor:
+    """Mean of each (N, H, W) map over the ``(2 radius + 1)^2`` square around every cell, clipped to the map.
+
+    A summed-area table (float64): four reads per cell whatever the radius. Returns (N, H, W) float64."""
+    n, h, w = values.shape
+    table = torch.nn.functional.pad(values.double().cumsum(1).cumsum(2), (1, 0, 1, 0))  # (N, H + 1, W + 1)
+    ends = []
+    for size in (h, w):
+        i = torch.arange(size, device=values.device)
+        ends.append(((i - radius).clamp(min=0), (i + radius + 1).clamp(max=size)))
+    (r0, r1), (c0, c1) = ends
+
+    def at(r: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        return table[:, r[:, None], c[None, :]]
+
+    area = ((r1 - r0)[:, None] * (c1 - c0)[None, :]).double()
+    return (at(r1, c1) - at(r0, c1) - at(r1, c0) + at(r0, c0)) / area
+
+
+def confidence_frontier_cell(explored: torch.Tensor, obstacle: torch.Tensor, agent_cell: torch.Tensor,
+                             m_conf: torch.Tensor, *, weight: float, radius: int, dilation: int = 0,
+                             min_cells: float = 0.0,
+                             backend: str = "auto") -> tuple[torch.Tensor, torch.Tensor]:
+    """Nearest frontier drawn toward doubt: the frontier cell of lowest ``distance - weight * u``.
+
+    ``distance`` is the geodesic path length to the cell (as :func:`nearest_frontier_cell`'s), ``u`` the mean
+    of ``1 - m_conf`` over the square of half side ``radius`` around it (clipped to the map): how unsure
+    the completed map is of what lies there. ``weight = 0`` gives :func:`nearest_frontier_cell`'s goal.
+
+    Args:
+        explored, obstacle: (N, H, W) bool local maps.
+        agent_cell: (N, 2) int64 ``(row, col)`` of the agents.
+        m_conf: (N, H, W) float in [0, 1], the confidence of each cell of the completed local map.
+        weight: cells of path that a neighbourhood of no confidence (``u = 1``) is worth, >= 0.
+        radius: cells, the square's half side, an int >= 0.
+        dilation: cells by which obstacles are inflated for the path.
+        min_cells: frontier cells nearer than this (cells of path, not score) are used only when no other is.
+        backend: the geodesic distances' (:func:`geodesic_from`).
+
+    Returns:
+        cell (N, 2) int64 ``(row, col)`` and found (N,) bool.
+
+    Examples:
+        >>> explored = torch.zeros(1, 5, 9, dtype=torch.bool); explored[0, :, 2:7] = True  # unknown W and E
+        >>> conf = torch.ones(1, 5, 9); conf[0, :, 7:] = 0.0                               # unsure: the east
+        >>> obstacle, agent = torch.zeros_like(explored), torch.tensor([[2, 4]])           # 2 cells from both
+        >>> confidence_frontier_cell(explored, obstacle, agent, conf, weight=1.0, radius=1)
+        (tensor([[2, 6]]), tensor([True]))
+        >>> nearest_frontier_cell(explored, obstacle, agent)                               # a tie: the first
+        (tensor([[2, 2]]), tensor([True]))
+    """
+    if m_conf.shape != explored.shape:
+        raise ValueError(f"m_conf must be (N, H, W) like explored {tuple(explored.shape)}, got "
+                         f"{tuple(m_conf.shape)}")
+    if not weight >= 0 or not (isinstance(radius, int) and radius >= 0):
+        raise ValueError(f"weight must be >= 0 cells and radius an int >= 0 cells, got {weight!r}, "
+                         f"{radius!r}")
+    distance = geodesic_from(agent_cell, ~dilate_disk(obstacle, dilation), obstacle, dilation + 1.0, backend)
+    doubt = _square_means(1.0 - m_conf.to(torch.float64), radius)
+    return _first_frontier(distance, frontier_mask(explored, obstacle), min_cells,
+                           score=distance.double() - weight * doubt)
+
+
 def _random_goals(n: int, generator: torch.Generator, device: torch.device) -> torch.Tensor:
     """(n, 2) float32 goals uniform in [-1, 1]^2, drawn on the CPU (device-independent), on ``device``."""
     return (torch.rand(n, 2, generator=generator) * 2.0 - 1.0).to(device)
@@ -288,7 +363,8 @@ class RandomGoal(TensorDictModuleBase):
 class _FrontierExplorer(TensorDictModuleBase):
     """Shared shell of the frontier explorers: keys, metre-to-cell conversion, the random fallback.
 
-    Subclasses define ``_cell(explored, obstacle, agent) -> (cell (N, 2) int64, found (N,) bool)``.
+    Subclasses define ``_cell(explored, obstacle, agent, tensordict) -> (cell (N, 2) int64, found (N,)
+    bool)``; ``tensordict`` is there for the other keys an explorer reads.
     """
 
     def __init__(self, resolution: float, *, agent_radius: float, min_distance: float, seed: int,
@@ -318,7 +394,7 @@ class _FrontierExplorer(TensorDictModuleBase):
         if explored.shape != obstacle.shape or explored.ndim != 3 or explored.shape[-1] != explored.shape[-2]:
             raise ValueError(f"m_explored and m_obstacle must be (N, M, M), got {tuple(explored.shape)} and "
                              f"{tuple(obstacle.shape)}")
-        cell, found = self._cell(explored, obstacle, agent)
+        cell, found = self._cell(explored, obstacle, agent, tensordict)
         fallback = _random_goals(cell.shape[0], self.generator, cell.device)
         goal = torch.where(found[:, None], cell_to_goal(cell, explored.shape[-1]), fallback)
         return tensordict.set(self.goal_key, goal)
@@ -357,8 +433,8 @@ class NearestFrontier(_FrontierExplorer):
         super().__init__(resolution, agent_radius=agent_radius, min_distance=min_distance, seed=seed,
                          goal_key=goal_key, backend=backend)
 
-    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
-              agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor, agent: torch.Tensor,
+              tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         return nearest_frontier_cell(explored, obstacle, agent, dilation=self.dilation,
                                      min_cells=self.min_cells, backend=self.backend)
 
@@ -410,8 +486,66 @@ class UtilityFrontier(_FrontierExplorer):
         self.cluster = max(1, round(cluster_size / resolution))
         self.cost_floor = cost_floor / resolution
 
-    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor,
-              agent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor, agent: torch.Tensor,
+              tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         return utility_frontier_cell(explored, obstacle, agent, cluster=self.cluster,
                                      sensor_radius=self.sensor_radius, cost_floor=self.cost_floor,
                                      dilation=self.dilation, min_cells=self.min_cells, backend=self.backend)
+
+
+class ConfidenceFrontier(_FrontierExplorer):
+    """Nearest frontier toward low-confidence areas: a heuristic control for SEA's confidence term.
+
+    Card: in keys as :class:`NearestFrontier`'s, and ``m_conf`` (N, M, M) float32 in [0, 1], the
+    confidence map :class:`~sea_torchrl.transforms.ConfidenceEstimation` writes when completion is on; out
+    keys ``goal`` (N, 2) float32 in [-1, 1]^2; state: the fallback's generator. The goal is the frontier
+    cell of lowest ``path length - weight * mean(1 - m_conf)``, the mean over the square of half side
+    ``radius`` around the cell (:func:`confidence_frontier_cell`), among those at least ``min_distance``
+    away when any is. A tensordict without ``m_conf`` (completion off) gets :class:`NearestFrontier`'s goal:
+    ``evaluate`` refuses ``policy=confidence_frontier`` without ``completion.enabled=true`` for that reason.
+
+    Args:
+        resolution: metres per map cell.
+        agent_radius: metres, obstacle inflation for the paths.
+        min_distance: metres (geodesic), as in :class:`NearestFrontier`.
+        weight: metres of path that a neighbourhood of no confidence is worth, >= 0.
+        radius: metres, the half side of the square.
+        seed: seed of the random fallback.
+        goal_key: the key written.
+        backend: as :class:`NearestFrontier`'s.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> explored = torch.zeros(1, 16, 16, dtype=torch.bool); explored[0, :, 4:12] = True
+        >>> m_conf = torch.ones(1, 16, 16); m_conf[0, :, :4] = 0.2           # the west is the unsure side
+        >>> td = TensorDict(m_explored=explored, m_obstacle=torch.zeros_like(explored), m_conf=m_conf,
+        ...                 agent_local_cell=torch.tensor([[8, 8]]), batch_size=[1])
+        >>> explorer = ConfidenceFrontier(resolution=0.1, agent_radius=0.0, min_distance=0.0, radius=0.3)
+        >>> explorer(td)["goal"]                               # the west edge, 4 cells away, beside the doubt
+        tensor([[-0.4375,  0.0625]])
+        >>> explorer(td.exclude("m_conf"))["goal"]             # no m_conf: the nearest, the east (3 cells)
+        tensor([[0.4375, 0.0625]])
+    """
+
+    def __init__(self, resolution: float, *, agent_radius: float = AGENT_RADIUS_M,
+                 min_distance: float = MIN_FRONTIER_DISTANCE_M, weight: float = CONFIDENCE_WEIGHT_M,
+                 radius: float = CONFIDENCE_RADIUS_M, seed: int = 0, goal_key: str = "goal",
+                 backend: str = "auto") -> None:
+        super().__init__(resolution, agent_radius=agent_radius, min_distance=min_distance, seed=seed,
+                         goal_key=goal_key, backend=backend)
+        for name, value in (("weight", weight), ("radius", radius)):
+            if not value >= 0:
+                raise ValueError(f"{name} must be >= 0 metres, got {value!r}")
+        self.in_keys = [*self.in_keys, "m_conf"]
+        self.weight = weight / resolution
+        self.radius = round(radius / resolution)
+
+    def _cell(self, explored: torch.Tensor, obstacle: torch.Tensor, agent: torch.Tensor,
+              tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        m_conf = tensordict.get("m_conf", None)
+        if m_conf is None:
+            return nearest_frontier_cell(explored, obstacle, agent, dilation=self.dilation,
+                                         min_cells=self.min_cells, backend=self.backend)
+        return confidence_frontier_cell(explored, obstacle, agent, m_conf, weight=self.weight,
+                                        radius=self.radius, dilation=self.dilation, min_cells=self.min_cells,
+                                        backend=self.backend)
