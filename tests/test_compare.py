@@ -27,8 +27,9 @@ def _doc(method, covp, ascp, *, ids=IDS, training_seed=None, **config):
         node[name] = value
     metric = {m: {"mean": float(np.mean(v)), "ci95": 0.0, "curve": [float(np.mean(v))], "episodes": list(v)}
               for m, v in (("covp", covp), ("ascp", ascp))}
+    scenes = [int(i[4:]) % 50 for i in ids]  # the val file's houses: episode i is in house i mod 50
     return {"method": method, "training_seed": training_seed, "episode_ids": list(ids),
-            "episode_file": "val_v1", "config": cfg, **metric}
+            "episode_scenes": scenes, "episode_file": "val_v1", "config": cfg, **metric}
 
 
 def _write(tmp_path, name, doc):
@@ -175,8 +176,11 @@ def test_mismatched_files_are_refused_naming_them(tmp_path):
                                          r"\['env\.num_scenes'\]"):
         _compare(tmp_path, base, [other_world])
     # Another policy, its checkpoint, seed and output folder: the same world, compared.
-    fine = _write(tmp_path, "fine", _doc("sac", [1.0] * 5, [1.0] * 5, seed=3, checkpoint="p.pt", out_dir="x"))
-    _compare(tmp_path, base, [fine])
+    fine = _doc("sac", [1.0] * 5, [1.0] * 5, seed=3, checkpoint="p.pt", out_dir="x")
+    _compare(tmp_path, base, [_write(tmp_path, "fine", fine)])
+    fine["episode_scenes"][2] = 7
+    with pytest.raises(ValueError, match=r"moved\.json and .*base\.json put episodes \['val-0001'\] in "):
+        _compare(tmp_path, base, [_write(tmp_path, "moved", fine)])
     unreadable = tmp_path / "bad.json"
     unreadable.write_text("{}")
     with pytest.raises(ValueError, match=r"bad\.json is not an evaluate JSON of this version: it lacks"):
@@ -195,3 +199,23 @@ def test_the_command_line_prints_and_writes_the_table(tmp_path):
     assert "| random | 1 | CovP m^2 |" in out.stdout and "| random | 1 | ASCP / CovP |" in out.stdout
     assert (tmp_path / "cmp" / "compare.md").read_text().strip() in out.stdout
     assert not (tmp_path / ".hydra").exists()
+
+
+def test_evaluate_files_compare_end_to_end(tmp_path):
+    """The JSON keys evaluate writes are the ones compare reads: a tiny run, against itself and against a
+    copy that gains 1 m^2 of CovP on every episode."""
+    from sea_torchrl.config import EnvConfig, MappingConfig
+    from sea_torchrl.evaluate import EvaluateConfig
+    from sea_torchrl.evaluate import run as evaluate
+
+    evaluate(EvaluateConfig(policy="nearest_frontier", episodes=2, out_dir=str(tmp_path),
+                            env=EnvConfig(num_envs=2, max_steps=25), mapping=MappingConfig(map_size=512)))
+    base = tmp_path / "nearest_frontier_val.json"
+    better = json.loads(base.read_text())
+    better["method"], better["config"]["policy"] = "random", "random"
+    better["covp"]["episodes"] = [v + 1.0 for v in better["covp"]["episodes"]]
+    _, rows = _compare(tmp_path, str(base), [str(base), _write(tmp_path, "better", better)], resamples=500)
+    assert [(r["method"], r["metric"]) for r in rows[::3]] == [("nearest_frontier", "covp"),
+                                                               ("random", "covp")]
+    assert all(r["difference"] == 0.0 and r["verdict"] == "not resolved" for r in rows[:3])
+    assert rows[3]["difference"] == pytest.approx(1.0) and rows[3]["interval"] == pytest.approx([1.0, 1.0])

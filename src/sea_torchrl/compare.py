@@ -30,7 +30,6 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig
 
 from sea_torchrl.config import check, to_config
-from sea_torchrl.episodes import load_episode_file
 from sea_torchrl.paired_stats import (
     bootstrap_means,
     bootstrap_p,
@@ -57,8 +56,9 @@ NAMES = {
 #: seeded, stored and watched (:data:`~sea_torchrl.runs.RUN_LOCATION_KEYS` are left out too). Every other
 #: key (the world, the episodes, the mapping, completion) must be equal.
 METHOD_KEYS = ("policy", "checkpoint", "seed", "seeds", "video", "final")
-#: The top-level keys of an evaluate JSON that compare reads.
-REQUIRED_KEYS = ("method", "training_seed", "episode_ids", "episode_file", "config")
+#: The top-level keys of an evaluate JSON that compare reads; ``episode_scenes`` (aligned with
+#: ``episode_ids``) is the house of each episode, from the episode file the run walked.
+REQUIRED_KEYS = ("method", "training_seed", "episode_ids", "episode_scenes", "episode_file", "config")
 
 
 @dataclass
@@ -100,7 +100,9 @@ def load_run(path: str | Path) -> dict[str, Any]:
     ids = doc["episode_ids"]
     if len(set(ids)) != len(ids):
         raise ValueError(f"{path} lists an episode id twice")
-    lengths = {m: len(doc[m]["episodes"]) for m in METRICS if m in doc}
+    lengths = {m: len(doc[m]["episodes"]) for m in METRICS if m in doc} | {
+        "scenes": len(doc["episode_scenes"])
+    }
     if any(n != len(ids) for n in lengths.values()):
         raise ValueError(f"{path}: {len(ids)} episode ids but per-episode lists of lengths {lengths}")
     return doc
@@ -116,7 +118,7 @@ def episode_values(doc: dict[str, Any], metric: str) -> np.ndarray:
 
 
 def check_matching(base_path: str, base: dict[str, Any], path: str, doc: dict[str, Any]) -> None:
-    """Refuse a run whose episodes, episode file, metrics or config differ from the baseline's.
+    """Refuse a run whose episodes (ids, houses), episode file, metrics or config differ from the baseline's.
 
     Raises:
         ValueError: one line naming both files and what differs.
@@ -133,6 +135,10 @@ def check_matching(base_path: str, base: dict[str, Any], path: str, doc: dict[st
             f"{path} and {base_path} walked different episode files: {doc['episode_file']!r} and "
             f"{base['episode_file']!r}"
         )
+    scene = dict(zip(base["episode_ids"], base["episode_scenes"], strict=True))
+    moved = [i for i, h in zip(doc["episode_ids"], doc["episode_scenes"], strict=True) if scene[i] != h]
+    if moved:
+        raise ValueError(f"{path} and {base_path} put episodes {moved[:3]} in different houses")
     metrics = [m for m in METRICS if (m in doc) != (m in base)]
     if metrics:
         raise ValueError(f"{path} and {base_path} differ in the metrics they hold: {metrics}")
@@ -142,27 +148,6 @@ def check_matching(base_path: str, base: dict[str, Any], path: str, doc: dict[st
             f"{path} and {base_path} differ at config keys {differ}: compare runs of one evaluate "
             f"config (only {list(METHOD_KEYS)} and where runs are stored may differ)"
         )
-
-
-def episode_houses(doc: dict[str, Any], source: str) -> np.ndarray:
-    """(E,) int64 house of each episode of ``doc``, in its episode order: the ``scene`` of the episode file
-    it walked (:func:`~sea_torchrl.episodes.load_episode_file`).
-
-    Raises:
-        ValueError: one line naming ``source``: the episode file is not the shipped one of its split, or
-            lacks some of the episode ids.
-    """
-    file = load_episode_file(doc["config"]["split"])
-    if file.name != doc["episode_file"]:
-        raise ValueError(
-            f"{source} walked episode file {doc['episode_file']!r}; the shipped one of its split "
-            f"is {file.name!r}"
-        )
-    scene = {e.id: e.scene for e in file.episodes}
-    unknown = [i for i in doc["episode_ids"] if i not in scene]
-    if unknown:
-        raise ValueError(f"{source}: episode ids {unknown[:3]} are not in episode file {file.name!r}")
-    return np.array([scene[i] for i in doc["episode_ids"]], dtype=np.int64)
 
 
 def group_methods(runs: list[tuple[str, dict[str, Any]]]) -> dict[str, list[tuple[str, dict[str, Any]]]]:
@@ -213,7 +198,7 @@ def compare(
     Args:
         base: the baseline's evaluate JSON.
         methods: method name -> its runs' evaluate JSONs, each checked by :func:`check_matching`.
-        houses: (E,) int64, the house of each of the baseline's episodes.
+        houses: (E,) int, the house of each of the baseline's episodes (any labels: only equality counts).
         resamples: B.
         level: family-wise confidence level.
         seed: of the bootstrap generator.
@@ -294,7 +279,7 @@ def run(cfg: CompareConfig) -> str:
     for path, doc in runs:
         check_matching(cfg.baseline, base, path, doc)
     methods = group_methods(runs)
-    houses = episode_houses(base, cfg.baseline)
+    houses = np.asarray(base["episode_scenes"], dtype=np.int64)
     rows = compare(
         base,
         {m: [d for _, d in docs] for m, docs in methods.items()},
