@@ -1,4 +1,5 @@
-"""SegmentationNoise / corrupt_observation: identity when off, each knob alone, seeding."""
+"""SegmentationNoise / corrupt_observation, the uniform model (model="uniform"): identity when off, each knob
+alone, seeding, the Mersenne Twister kernel. The viewpoint model's tests are in tests/test_perception.py."""
 
 from __future__ import annotations
 
@@ -24,8 +25,11 @@ from sea_torchrl.twins import TWINS
 from tests.twin_cases import CASES
 
 N, H, W = 6, 48, 64
-OFF = {"confusion_prob": 0.0, "boundary_prob": 0.0, "flip_prob": 0.0, "missing_prob": 0.0,
+OFF = {"model": "uniform", "confusion_prob": 0.0, "boundary_prob": 0.0, "flip_prob": 0.0, "missing_prob": 0.0,
        "depth_noise_std": 0.0, "region_prob": 0.0}
+
+
+UNIFORM = SegmentationNoise(model="uniform")  # the uniform model's defaults
 
 
 def only(**knobs: float) -> SegmentationNoise:
@@ -60,8 +64,8 @@ def test_all_knobs_zero_is_the_identity():
 def test_inputs_are_never_modified():
     depth, semantic = frames()
     d0, s0 = depth.clone(), semantic.clone()
-    noise = SegmentationNoise(confusion_prob=0.5, boundary_prob=0.5, flip_prob=0.1, missing_prob=0.1,
-                              depth_noise_std=0.1)
+    noise = SegmentationNoise(model="uniform", confusion_prob=0.5, boundary_prob=0.5, flip_prob=0.1,
+                              missing_prob=0.1, depth_noise_std=0.1)
     corrupt_observation(depth, semantic, noise, torch.Generator().manual_seed(0))
     assert torch.equal(depth, d0) and torch.equal(semantic, s0)
 
@@ -234,7 +238,7 @@ def test_depth_noise_keeps_zeros_and_sign_and_scales_with_std():
 
 def test_same_seed_same_noise_other_seed_other_noise():
     depth, semantic = frames()
-    noise = SegmentationNoise(depth_noise_std=0.02)
+    noise = SegmentationNoise(model="uniform", depth_noise_std=0.02)
     a = corrupt_observation(depth, semantic, noise, torch.Generator().manual_seed(11))
     b = corrupt_observation(depth, semantic, noise, torch.Generator().manual_seed(11))
     c = corrupt_observation(depth, semantic, noise, torch.Generator().manual_seed(12))
@@ -273,9 +277,9 @@ def test_bad_knobs_and_inputs_raise():
     depth, semantic = frames()
     gen = torch.Generator().manual_seed(0)
     with pytest.raises(TypeError, match="semantic"):
-        corrupt_observation(depth, semantic.long(), SegmentationNoise(), gen)
+        corrupt_observation(depth, semantic.long(), UNIFORM, gen)
     with pytest.raises(TypeError, match="depth"):
-        corrupt_observation(depth[:, 0], semantic, SegmentationNoise(), gen)
+        corrupt_observation(depth[:, 0], semantic, UNIFORM, gen)
     with pytest.raises(TypeError, match="noise"):
         corrupt_observation(depth, semantic, {"flip_prob": 0.1}, gen)
 
@@ -418,7 +422,7 @@ def test_random_words_fall_back_to_torch_when_the_self_check_fails(monkeypatch):
     assert torch.equal(random_words(1000, gen, "auto", mt_kernel=True), from_to_words(1000, ref))
     assert torch.equal(gen.get_state(), ref.get_state())
     depth, semantic = frames(seed=1)
-    labels = [corrupt_observation(depth, semantic, SegmentationNoise(), torch.Generator().manual_seed(3),
+    labels = [corrupt_observation(depth, semantic, UNIFORM, torch.Generator().manual_seed(3),
                                   backend=backend, mt_kernel=True)[1] for backend in ("auto", "torch")]
     assert torch.equal(labels[0], labels[1])
 
@@ -461,7 +465,7 @@ def test_auto_and_torch_backends_give_the_same_noise_and_generator_state(monkeyp
     coarse = torch.randint(0, NUM_CLASSES, (8, 16, 16), generator=gen, dtype=torch.uint8)
     semantic = coarse.repeat_interleave(8, 1).repeat_interleave(8, 2).contiguous()
     depth = torch.rand((8, 1, 128, 128), generator=gen) * 5.0
-    noise = SegmentationNoise(depth_noise_std=0.05)
+    noise = SegmentationNoise(model="uniform", depth_noise_std=0.05)
     calls = []
     kernel_words = torch_random_kernel.int64_words
 
@@ -495,4 +499,4 @@ def test_the_mersenne_twister_kernel_is_off_by_default(monkeypatch):
     gen, ref = torch.Generator().manual_seed(6), torch.Generator().manual_seed(6)
     assert torch.equal(random_words(1000, gen, "kernel"), from_to_words(1000, ref))
     depth, semantic = frames(seed=2)
-    corrupt_observation(depth, semantic, SegmentationNoise(), torch.Generator(), backend="kernel")
+    corrupt_observation(depth, semantic, UNIFORM, torch.Generator(), backend="kernel")

@@ -90,7 +90,7 @@ def _corrupt_labels(seed: int):
     (off every 4th seed), confusions (off every 3rd), the bleed from each frame's side (all four over four
     seeds) at a threshold of 77, 256 (every pixel), 1, 255 or 0 (none) by seed."""
     from sea_torchrl.categories import NUM_CLASSES  # noqa: PLC0415
-    from sea_torchrl.sim import segmentation as seg  # noqa: PLC0415
+    from sea_torchrl.sim import _uniform_noise as seg  # noqa: PLC0415
 
     g = torch.Generator().manual_seed(seed)
     n, h, w, size = 3, 21, 37, 5
@@ -113,6 +113,38 @@ def _random_words(seed: int):
     return (count, g), {}, lambda result, args, kwargs: (result, args[1].get_state())
 
 
+def _viewpoint_noise(seed: int):
+    """Viewpoint noise on odd-sized frames (21 x 37: partial blobs at both edges) of tilted planes with
+    steps, holes (no reading) and far readings, random labels with a void patch, random frame keys; by seed
+    misreads (off every 4th), blob size 5, 16 or 1, the bleed threshold 77, 256, 1 or 0, missing pixels
+    (off every 3rd), depth noise (off every 5th) with or without a range cut."""
+    from sea_torchrl.camera import Camera  # noqa: PLC0415
+    from sea_torchrl.categories import NUM_CLASSES  # noqa: PLC0415
+    from sea_torchrl.sim.segmentation import SegmentationNoise  # noqa: PLC0415
+
+    g = torch.Generator().manual_seed(seed)
+    n, h, w = 4, 21, 37
+    camera = Camera(image_width=w, image_height=h, hfov_deg=(79.0, 60.0, 100.0)[seed % 3])
+    rows, cols = torch.arange(h, dtype=torch.float32)[:, None], torch.arange(w, dtype=torch.float32)
+    tilt = torch.rand(n, 3, generator=g) * torch.tensor([3.0, 0.1, 0.1]) + torch.tensor([0.5, -0.05, 0.0])
+    depth = tilt[:, :1, None] + tilt[:, 1:2, None] * cols + tilt[:, 2:, None] * rows  # (n, h, w)
+    depth[:, :, w // 2 :] += 1.0  # a step: a depth edge
+    depth[torch.rand(n, h, w, generator=g) < 0.05] = 0.0
+    depth[:, :3, :5] = 6.0  # past the range cut
+    semantic = torch.randint(0, NUM_CLASSES, (n, h // 3, w // 3 + 1), generator=g, dtype=torch.uint8)
+    semantic = semantic.repeat_interleave(3, 1).repeat_interleave(3, 2)[:, :h, :w].contiguous()
+    semantic[:, 5:9, 10:20] = 0
+    keys = torch.randint(-(2**62), 2**62, (n,), generator=g) * 2 + 1
+    misread = (0.0, 0.0, 0.0) if seed % 4 == 3 else (0.15, 0.6, 0.7)
+    noise = SegmentationNoise(misread_near=misread[0], misread_far=misread[1], misread_grazing=misread[2],
+                              blob_size=(5, 16, 1)[seed % 3], boundary_prob=(0.3, 1.0, 0.002, 0.0)[seed % 4],
+                              missing_prob=0.0 if seed % 3 == 2 else 0.1,
+                              depth_noise_far=0.0 if seed % 5 == 4 else 0.05)
+    knobs = noise.viewpoint_knobs(max_depth=(None, 5.0)[seed % 2])
+    return (depth[:, None], semantic, camera, keys, knobs), {}, returned
+
+
+CASES["sim.viewpoint_noise"] = _viewpoint_noise
 CASES["sim.step_agents"] = _step_agents
 CASES["sim.render"] = _render
 CASES["sim.corrupt_labels"] = _corrupt_labels

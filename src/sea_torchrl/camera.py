@@ -88,6 +88,34 @@ def pixel_ray_slopes(
     return (camera.cx - cols) / camera.fx, (camera.cy - rows) / camera.fy
 
 
+def ray_lengths(camera: Camera, device: torch.device | str | None = None) -> torch.Tensor:
+    """(image_height, image_width) float32 length ``sqrt(1 + left**2 + up**2)`` of each pixel's ray
+    ``(1, left, up)`` (:func:`pixel_ray_slopes`), as :func:`view_geometry` computes it (a CPU kernel that
+    repeats view_geometry takes this table rather than its own square roots: see :func:`sqrt32`).
+
+    Examples:
+        >>> round(float(ray_lengths(Camera(image_width=2, image_height=2, hfov_deg=90.0))[0, 0]), 4)
+        1.2247
+    """
+    a, b = pixel_ray_slopes(camera, device=device)
+    return torch.sqrt(1.0 + a[None, :] ** 2 + b[:, None] ** 2)
+
+
+def sqrt32(x: torch.Tensor) -> torch.Tensor:
+    """The correctly rounded square root of float32 ``x`` (as IEEE ``sqrtss``, numba's ``np.sqrt``).
+
+    torch's CPU float32 ``sqrt`` (MKL's vector math) is off by one unit in the last place on about 16 % of
+    inputs (measured on uniform draws), so a compiled kernel could not repeat it; the float64 root rounded
+    to float32 is the correctly rounded one (a float64 root within one of its units lies closer to the true
+    root than any float32 rounding boundary can: those are at least 2**-50.5 of it away).
+
+    Examples:
+        >>> float(sqrt32(torch.tensor([2.0]))[0]) == float(torch.tensor(2.0 ** 0.5, dtype=torch.float32))
+        True
+    """
+    return torch.sqrt(x.double()).float()
+
+
 def view_geometry(depth: torch.Tensor, camera: Camera) -> tuple[torch.Tensor, torch.Tensor]:
     """Range and obliquity of the surface seen by each pixel, from a depth image alone.
 
@@ -122,10 +150,10 @@ def view_geometry(depth: torch.Tensor, camera: Camera) -> tuple[torch.Tensor, to
     a, b = pixel_ray_slopes(camera, device=depth.device)
     z = depth[:, 0]
     valid = z > 0
-    ray = torch.sqrt(1.0 + a[None, None, :] ** 2 + b[None, :, None] ** 2)
+    ray = ray_lengths(camera, device=depth.device)
     p = _slope_derivative(z, valid, -1, 1.0 / camera.fx)  # along columns: a falls by 1 / fx per pixel
     q = _slope_derivative(z, valid, -2, 1.0 / camera.fy)
-    normal = torch.sqrt((z + p * a[None, None, :] + q * b[None, :, None]) ** 2 + p * p + q * q)
+    normal = sqrt32((z + p * a[None, None, :] + q * b[None, :, None]) ** 2 + p * p + q * q)
     cos = torch.where(valid, z / (normal * ray).clamp(min=1e-12), 0.0).clamp_(max=1.0)
     return torch.where(valid, z * ray, 0.0), cos
 

@@ -43,11 +43,16 @@ def _table() -> tuple[Twin, ...]:
     from sea_torchrl.sim import _render_kernel, render  # noqa: PLC0415
 
     twins.append(Twin("sim.render", render.RayCaster._render_torch, _render_kernel.render_kernel))
-    from sea_torchrl.sim import _segmentation_kernel, _torch_random_kernel, segmentation  # noqa: PLC0415
+    from sea_torchrl.sim import _segmentation_kernel, _torch_random_kernel, _uniform_noise  # noqa: PLC0415
 
-    twins.append(Twin("sim.corrupt_labels", segmentation._corrupt_labels_torch,
+    twins.append(Twin("sim.corrupt_labels", _uniform_noise._corrupt_labels_torch,
                       _segmentation_kernel.corrupt_labels_kernel))
-    twins.append(Twin("sim.random_words", segmentation._random_words_torch, _torch_random_kernel.int64_words))
+    twins.append(Twin("sim.random_words", _uniform_noise._random_words_torch,
+                      _torch_random_kernel.int64_words))
+    from sea_torchrl.sim import _viewpoint_kernel, _viewpoint_noise  # noqa: PLC0415
+
+    twins.append(Twin("sim.viewpoint_noise", _viewpoint_noise.viewpoint_noise_torch,
+                      _viewpoint_kernel.viewpoint_noise_kernel))
     # --- mapping (the mapping's twins are listed below this line)
     from sea_torchrl.mapping import (  # noqa: PLC0415 - numba loads slowly
         _crop_kernel,

@@ -174,7 +174,10 @@ def run(device: str = "cpu") -> str:
     noise, gen = SegmentationNoise(), torch.Generator(device=dev).manual_seed(0)
     for n in (16, 64, 256):
         frame = caster(batch, scene_idx[:n], pose[:n])
-        fast, ops = (_seconds(lambda f=frame, b=b: corrupt_observation(*f, noise, gen, backend=b), dev)
+        keys = {"camera": camera, "episode_seed": torch.arange(n, device=dev),  # the viewpoint model's keys
+                "step": torch.zeros(n, dtype=torch.long, device=dev)}
+        fast, ops = (_seconds(lambda f=frame, b=b, k=keys: corrupt_observation(*f, noise, gen, backend=b,
+                                                                               **k), dev)
                      for b in ("auto", "torch"))
         rows.append(f"| {n} | {fast * 1e3:.2f} | {ops * 1e3:.2f} | {ops / fast:.1f}x |")
     return "\n".join(rows)

@@ -62,7 +62,9 @@ def time_stages(
         "bleed bytes": lambda b: random_words(words, noise_rng, b, env.mt_kernel),
         "label + depth noise": lambda b: corrupt_observation(depth, semantic, noise, noise_rng,
                                                              max_depth=env.camera.max_depth, backend=b,
-                                                             mt_kernel=env.mt_kernel),
+                                                             mt_kernel=env.mt_kernel, camera=env.camera,
+                                                             episode_seed=env.episode_seed,
+                                                             step=env.step_count),
         "env _step": step,
     }
     times = median_ms(stages, repeats)

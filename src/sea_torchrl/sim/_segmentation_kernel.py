@@ -1,6 +1,7 @@
-"""The label noise's CPU kernel: region misreads, segment confusions and boundary bleed, one frame at a time.
+"""The uniform label noise's CPU kernel: region misreads, segment confusions and boundary bleed, one frame at
+a time (and the bleed pass the viewpoint model's kernel shares, :func:`bleed_frame`).
 
-:func:`corrupt_labels_kernel` is the twin of the torch ops of :mod:`sea_torchrl.sim.segmentation`
+:func:`corrupt_labels_kernel` is the twin of the torch ops of :mod:`sea_torchrl.sim._uniform_noise`
 (``sim.corrupt_labels`` in :data:`sea_torchrl.twins.TWINS`): it takes the same draws, made beforehand with
 torch from the one generator, and gives the same labels while reading each label once and writing it once
 instead of building several full-size intermediate images. For pixel ``p`` let ``f(p)`` be its label after
@@ -52,7 +53,7 @@ def corrupt_labels_kernel(
     bleed: tuple[torch.Tensor, torch.Tensor | None, int] | None, region_size: int,
 ) -> torch.Tensor:
     """The noisy labels of ``semantic`` (n, h, w) uint8 (CPU) from the draws of the three stages (each None
-    when switched off; see ``segmentation._corrupt_labels_torch``), as a new (n, h, w) uint8 tensor."""
+    when switched off; see ``_uniform_noise._corrupt_labels_torch``), as a new (n, h, w) uint8 tensor."""
     # Stand-ins for the inputs of switched-off stages (the loop never reads them).
     empty, none = torch.zeros((1, 1, 1), dtype=torch.uint8), torch.zeros((1, 2), dtype=torch.int64)
     offset, tile = regions if regions is not None else (none, empty)
@@ -111,25 +112,31 @@ def _corrupt_frames(a, sw):  # pragma: no cover - compiled; tested against the t
                 dst[:] = src
         if not use_bleed:
             continue
-        # Pass 2, the frame as one flat array: pixel p takes p - 1 (from the left), p + 1 (right), p - w
-        # (above) or p + w (below) where its coin says so; then the edge pixels, which wrapped onto the
-        # next or previous row or fell outside, take their own label (the edge is its own neighbour).
-        here, dst, coin = first.ravel(), out[i].ravel(), coins[i].ravel()
-        s, m = side[i], h * w
-        if s <= 1:
-            if s == 0:
-                _blend(dst[1:], here[: m - 1], here[1:], coin[1:], coin_max)
-            else:
-                _blend(dst[: m - 1], here[1:], here[: m - 1], coin[: m - 1], coin_max)
-            edge = 0 if s == 0 else w - 1
-            for r in range(h):
-                dst[r * w + edge] = here[r * w + edge]
-        elif s == 2:
-            dst[:w] = here[:w]
-            _blend(dst[w:], here[: m - w], here[w:], coin[w:], coin_max)
+        bleed_frame(first.ravel(), out[i].ravel(), coins[i].ravel(), side[i], w, coin_max)
+
+
+@numba.njit(cache=True, inline="always")
+def bleed_frame(here, dst, coin, side, w, coin_max):  # pragma: no cover - compiled; tested as above
+    """The boundary bleed of one frame, as flat arrays of its ``h * w`` pixels (``here`` the labels, ``dst``
+    written, ``coin`` the bytes): pixel p takes p - 1 (from the left, ``side`` 0), p + 1 (right, 1), p - w
+    (above, 2) or p + w (below, 3) where its coin is at most ``coin_max``; then the edge pixels, which
+    wrapped onto the next or previous row or fell outside, take their own label (the edge is its own
+    neighbour)."""
+    m = here.shape[0]
+    if side <= 1:
+        if side == 0:
+            _blend(dst[1:], here[: m - 1], here[1:], coin[1:], coin_max)
         else:
-            dst[m - w :] = here[m - w :]
-            _blend(dst[: m - w], here[w:], here[: m - w], coin[: m - w], coin_max)
+            _blend(dst[: m - 1], here[1:], here[: m - 1], coin[: m - 1], coin_max)
+        edge = 0 if side == 0 else w - 1
+        for r in range(m // w):
+            dst[r * w + edge] = here[r * w + edge]
+    elif side == 2:
+        dst[:w] = here[:w]
+        _blend(dst[w:], here[: m - w], here[w:], coin[w:], coin_max)
+    else:
+        dst[m - w :] = here[m - w :]
+        _blend(dst[: m - w], here[w:], here[: m - w], coin[: m - w], coin_max)
 
 
 @numba.njit(cache=True, inline="always")

@@ -1,5 +1,5 @@
 """torch's CPU Mersenne Twister, reproduced: the words of ``random_(-2**63, 2**63 - 1)``, several times
-faster; the kernel twin of ``segmentation._random_words_torch`` (``sim.random_words`` in
+faster; the kernel twin of ``_uniform_noise._random_words_torch`` (``sim.random_words`` in
 :data:`sea_torchrl.twins.TWINS`), opt-in (``mt_kernel``, off by default).
 
 The boundary bleed of :mod:`sea_torchrl.sim.segmentation` draws one random byte per pixel, as int64 words.

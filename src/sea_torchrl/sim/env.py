@@ -211,9 +211,11 @@ class IndoorExplorationEnv(EnvBase):
         """Render and corrupt the views of ``envs`` (an index tensor; all when None)."""
         idx = slice(None) if envs is None else envs
         depth, semantic = self._caster(self.scenes, self.scene_idx[idx], self.pose[idx])
+        # The viewpoint noise keys each frame by (episode_seed, step): the same whatever the batch.
         return corrupt_observation(depth, semantic, self.noise, self._noise_rng,
                                    max_depth=self.camera.max_depth, backend=self.backend,
-                                   mt_kernel=self.mt_kernel)
+                                   mt_kernel=self.mt_kernel, camera=self.camera,
+                                   episode_seed=self.episode_seed[idx], step=self.step_count[idx])
 
     def _draw_episodes(self, envs: torch.Tensor) -> None:
         """New scene and start pose for the envs indexed by ``envs``."""
