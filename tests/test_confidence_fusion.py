@@ -9,6 +9,7 @@ from sea_torchrl.mapping import (
     completed_map,
     dequantize_confidence,
     fuse_confidence,
+    gate_projected,
     quantize_confidence,
     window_cells,
 )
@@ -145,3 +146,84 @@ def test_bad_inputs_are_refused_naming_the_value():
         fuse_confidence(
             guess, conf.float(), torch.zeros(1, 2, 2, dtype=U8), torch.zeros(1, 2, 2), torch.tensor([[0, 0]])
         )
+
+
+# --- the confidence gate (SEA III.D read literally) --------------------------------------------------------
+
+
+def test_gate_projected_stitches_known_labels_where_the_mask_says():
+    gated = torch.zeros(2, 4, 4, dtype=U8)
+    gated[1, 0, 0] = 9
+    m_proj = torch.tensor([[[5, 0], [6, 7]]], dtype=U8)
+    mask = torch.tensor([[[True, True], [False, True]]])
+    gate_projected(gated, m_proj, mask, torch.tensor([[0, 0]]), envs=torch.tensor([1]))
+    assert gated[0].sum() == 0  # other envs untouched
+    assert gated[1, :2, :2].tolist() == [[5, 0], [0, 7]]  # unknown never erases, the mask holds back 6
+    gate_projected(gated, torch.zeros(1, 2, 2, dtype=U8), torch.ones(1, 2, 2, dtype=torch.bool),
+                   torch.tensor([[0, 0]]), envs=torch.tensor([1]))
+    assert gated[1, :2, :2].tolist() == [[5, 0], [0, 7]]
+    with pytest.raises(ValueError, match="mask_conf"):
+        gate_projected(gated, m_proj, mask.int(), torch.tensor([[0, 0]]), envs=torch.tensor([1]))
+    with pytest.raises(TypeError, match="m_proj"):
+        gate_projected(gated, m_proj.long(), mask, torch.tensor([[0, 0]]), envs=torch.tensor([1]))
+
+
+class _SetConfidence(torch.nn.Module):
+    """A confidence net whose logit the test sets: the same for every cell."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.logit = 4.0
+
+    def forward(self, m_pred: torch.Tensor, m_proj: torch.Tensor) -> torch.Tensor:
+        return torch.full(m_proj.shape, self.logit)
+
+
+def test_the_gate_holds_observed_cells_until_a_more_confident_look():
+    from torchrl.envs import Compose, TransformedEnv  # noqa: PLC0415
+
+    from sea_torchrl.camera import Camera  # noqa: PLC0415
+    from sea_torchrl.models.resnet_fcn import CompletionNet, FCNSpec  # noqa: PLC0415
+    from sea_torchrl.sim.env import IndoorExplorationEnv  # noqa: PLC0415
+    from sea_torchrl.sim.scenes import load_split  # noqa: PLC0415
+    from sea_torchrl.transforms import (  # noqa: PLC0415
+        ConfidenceAwareFullMapper,
+        ConfidenceEstimation,
+        MapCompletion,
+        SemanticMapping,
+        completed_full_map,
+        full_maps,
+    )
+
+    scenes, confidence = load_split("train", 1), _SetConfidence()
+    torch.manual_seed(0)
+    tiny = FCNSpec(4, (4, 4, 4, 4), (1, 1, 1, 1), (4, 4, 4, 4, 4), (1, 1, 1, 1, 1), False)
+    completion = CompletionNet(tiny)
+    env = TransformedEnv(IndoorExplorationEnv(scenes, num_envs=1, seed=2), Compose(
+        SemanticMapping(Camera(), scenes[0].resolution, map_size=256, local_size=64, fusion="last"),
+        MapCompletion(completion), ConfidenceEstimation(confidence, trust_observed=False),
+        ConfidenceAwareFullMapper(confidence_gate=True)))
+    def window(td):  # the local map's cells on the full map
+        row, col = (td["agent_cell"] - td["agent_local_cell"])[0].tolist()
+        return 0, slice(row, row + 64), slice(col, col + 64)
+
+    td = env.reset()
+    maps = full_maps(env)
+    assert bool((td["m_conf"] < 0.99).all())  # observed cells keep the net's confidence
+    first = maps.gated_labels.clone()
+    assert torch.equal(first[window(td)], maps.labels[window(td)])  # one look: all of the local map in
+    outside = torch.ones_like(first, dtype=torch.bool)
+    outside[window(td)] = False
+    assert not (first[outside] > 0).any() and (maps.labels[outside] > 0).any()  # nothing outside it
+    confidence.logit = -4.0  # less confident from now on
+    for action in (0, 0, 1, 1):
+        td = env.step(td.set("action", torch.tensor([action])))["next"]
+    seen_first = first > 0
+    assert torch.equal(maps.gated_labels[seen_first], first[seen_first])  # held
+    assert not torch.equal(maps.labels[seen_first], first[seen_first])  # though the per-step map moved on
+    assert bool((maps.gated_labels > 0).sum() > seen_first.sum())  # cells never covered come in
+    assert torch.equal(completed_full_map(maps), maps.guess)  # M_cmplt is built on the gated M_proj
+    confidence.logit = 6.0  # a more confident look takes the window's current labels
+    td = env.step(td.set("action", torch.tensor([1])))["next"]
+    known = maps.labels[window(td)] > 0
+    assert torch.equal(maps.gated_labels[window(td)][known], maps.labels[window(td)][known])

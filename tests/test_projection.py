@@ -26,6 +26,7 @@ from sea_torchrl.mapping import (
     mark_near_floor,
     near_floor_cells,
     project_frame,
+    view_quality,
     window_size,
 )
 from sea_torchrl.mapping._crop_kernel import crop_at_kernel
@@ -171,6 +172,19 @@ def test_obstacle_point_over_floor_point_makes_an_obstacle_cell():
     depth, semantic = frame_of(SMALL, {(2, 1): (1.5, TABLE), (3, 2): (1.0, FLOOR)})
     frame = project(depth, semantic, (0.2, 0.5, 0.0), camera=SMALL, resolution=1.0)
     assert observed(frame) == {(0, 1): (TABLE, True)}
+
+
+@pytest.mark.parametrize("backend", ["torch", "kernel"])
+def test_a_cells_view_quality_is_its_top_most_points(backend):
+    # The cell above: the floor pixel is nearer (a better view) than the table pixel, whose label the cell
+    # keeps, so the cell carries the table pixel's quality.
+    depth, semantic = frame_of(SMALL, {(2, 1): (1.5, TABLE), (3, 2): (1.0, FLOOR)})
+    pose, origin = torch.tensor([[0.2, 0.5, 0.0]]), torch.zeros(1, 2)
+    frame = project_frame(depth, semantic, pose, SMALL, 1.0, origin, backend=backend, near_range=1.0)
+    pixels = view_quality(depth, SMALL, 1.0)[0]
+    assert pixels[3, 2] > pixels[2, 1] > 0
+    assert frame.quality.tolist() == [int(pixels[2, 1])] * len(frame.cells)
+    assert project_frame(depth, semantic, pose, SMALL, 1.0, origin, backend=backend).quality is None
 
 
 def test_heights_one_level_apart_are_ordered():
@@ -518,10 +532,10 @@ def test_kernels_agree_at_one_and_two_threads_and_keep_torchs_count(twin):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_fusion_twin_cases_reach_both_bands_and_cross_the_border_or_stay_on_the_map(seed):
     # What the walk's inputs must exercise for its identity to mean something (N = 1, 4, 8 or 30 frames).
-    *maps, frame = CASES["mapping.fuse_window"](seed)[0]
+    *maps, frame, evidence = CASES["mapping.fuse_window"](seed)[0]
     n = frame.corner.shape[0]
     fused_maps = [m.clone() for m in maps]
-    target = fuse_window(*fused_maps, frame, backend="torch").target
+    target = fuse_window(*fused_maps, frame, backend="torch", evidence=copy.deepcopy(evidence)).target
     assert len(frame.cells) > 500 * n
     obstacle = frame.keys >= (HEIGHT_LEVELS << 6)
     assert obstacle.any() and (n == 1 or not obstacle.all())  # both bands

@@ -188,17 +188,19 @@ def test_near_floor_marks_the_blind_floor_ahead_as_explored(corridor):
     assert not (mapping.state.labels[0][explored[1] & ~explored[0]] > 0).any()  # explored, never labelled
 
 
-@pytest.mark.parametrize(("n", "map_size"), [(1, SMALL_MAP), (3, 96)])  # 96 cells: windows cross the border
-def test_kernel_backend_maps_as_the_torch_ops(n, map_size):
+@pytest.mark.parametrize(  # 96 cells: windows cross the border
+    ("n", "map_size", "fusion"), [(1, SMALL_MAP, "best_view"), (3, 96, "votes"), (2, 96, "last")]
+)
+def test_kernel_backend_maps_as_the_torch_ops(n, map_size, fusion):
     # Generated houses with the default noise, near floor on, a partial reset midway: every output, the
-    # map state, the last fusion and the running metrics agree bit for bit.
+    # map state and its evidence, the last fusion and the running metrics agree bit for bit.
     from sea_torchrl.sim.scenes import load_split
 
     scenes = load_split("train", 2)
     runs = []
     for backend in ("torch", "kernel"):
         mapping = SemanticMapping(Camera(), scenes[0].resolution, map_size=map_size, local_size=64,
-                                  near_floor=True, backend=backend)
+                                  near_floor=True, backend=backend, fusion=fusion)
         sim = IndoorExplorationEnv(scenes, num_envs=n, seed=5)
         env = TransformedEnv(sim, Compose(mapping, ExplorationMetrics()))
         gen, steps = torch.Generator().manual_seed(0), []
@@ -219,6 +221,7 @@ def test_kernel_backend_maps_as_the_torch_ops(n, map_size):
         assert all(torch.equal(a[k], b[k]) for k in keys)
     for name in ("labels", "obstacle", "explored", "visited", "origin"):
         assert torch.equal(getattr(torch_state, name), getattr(kernel_state, name))
+    assert all(torch.equal(a, b) for a, b in zip(torch_state.grids(), kernel_state.grids(), strict=True))
     assert all(torch.equal(a, b) for a, b in zip(torch_last, kernel_last, strict=True))
     assert (kernel_steps[-1]["covp"] > 0).all()
 
@@ -226,3 +229,51 @@ def test_kernel_backend_maps_as_the_torch_ops(n, map_size):
 def test_bad_backend_is_refused():
     with pytest.raises(ValueError, match="'cuda'"):
         SemanticMapping(Camera(), 0.05, backend="cuda")
+
+
+def test_bad_fusion_options_are_refused_in_one_line():
+    modes = r"\('last', 'best_view', 'votes'\)"
+    with pytest.raises(ValueError, match=rf"^fusion must be one of {modes}; got 'vote'$"):
+        SemanticMapping(Camera(), 0.05, fusion="vote")
+    with pytest.raises(ValueError, match=r"^near_range must be a finite number of metres > 0; got -1.0$"):
+        SemanticMapping(Camera(), 0.05, near_range=-1.0)
+
+
+@pytest.mark.parametrize(("fusion", "maps"), [("last", 0), ("best_view", 2), ("votes", 4)])
+def test_each_fusion_keeps_its_evidence_and_a_partial_reset_clears_it(two_rooms, fusion, maps):
+    env = IndoorExplorationEnv([two_rooms], num_envs=3, noise=SegmentationNoise())
+    mapping = SemanticMapping(Camera(), two_rooms.resolution, map_size=SMALL_MAP, local_size=64,
+                              fusion=fusion)
+    env = TransformedEnv(env, Compose(mapping, ExplorationMetrics()))
+    td = env.reset()
+    for _ in range(4):
+        td = env.step(td.set("action", torch.tensor([1, 1, 1])))["next"]
+    evidence = mapping.state.evidence
+    assert (evidence is None) == (maps == 0)
+    if evidence is None:
+        return
+    assert len(evidence.maps()) == maps and all(m.shape == (3, SMALL_MAP, SMALL_MAP) for m in evidence.maps())
+    assert int(evidence.views.max()) == 3  # turning 30 degrees a step, a 79 degree view holds a cell 3 frames
+    assert torch.equal(evidence.views > 0, mapping.state.explored)  # every seen cell counts its views
+    before = [m.clone() for m in evidence.maps()]
+    mask = torch.tensor([False, True, False])
+    env.reset(td.clone().set("_reset", mask[:, None]))
+    assert all(torch.equal(m[~mask], b[~mask]) for m, b in zip(evidence.maps(), before, strict=True))
+    assert int(evidence.views[1].max()) == 1  # the reset frame only
+
+
+def test_last_fusion_lets_the_newest_non_void_label_win(two_rooms):
+    # The rule of fusion="last", unchanged: each written cell takes the frame's label unless it is void.
+    env = IndoorExplorationEnv([two_rooms], num_envs=2, noise=SegmentationNoise())
+    mapping = SemanticMapping(Camera(), two_rooms.resolution, map_size=SMALL_MAP, local_size=64,
+                              fusion="last")
+    env = TransformedEnv(env, mapping)
+    td = env.reset()
+    for _ in range(3):
+        td = env.step(td.set("action", torch.tensor([1, 2])))["next"]
+        frame, fused = mapping.state.last_update
+        assert frame.quality is None
+        label = fused.after  # the cells written, in listing order, are all on this map
+        seen = (frame.keys & 63).to(torch.uint8)
+        assert torch.equal(label, torch.where(seen > 0, seen, fused.before))
+        assert torch.equal(mapping.state.labels.view(-1)[fused.target], label)

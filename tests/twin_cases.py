@@ -187,29 +187,44 @@ def _mapping_frames(seed: int, steps_back: int = 0):
 
 
 def _project_frame(seed: int):
+    """House frames without the cells' view quality, with it at a near range of 1 m, or at 0.3 m (seed 2:
+    the frames with negative, NaN and out-of-range depths)."""
     from sea_torchrl.mapping import HeightBands  # noqa: PLC0415
 
     depth, semantic, pose, camera, res, origin, _, _ = _mapping_frames(seed)
-    return (depth, semantic[:, None], pose, camera, res, origin, HeightBands()), {}, returned
+    near_range = (None, 1.0, 0.3)[seed % 3]
+    return (depth, semantic[:, None], pose, camera, res, origin, HeightBands(), near_range), {}, returned
 
 
 def _fuse_inputs(seed: int):
     """A projected frame and the maps it goes into: random labelled 160-cell maps (windows across the border),
-    or on seed 1 zero 1280-cell maps centred on 4 agents (every window on its map)."""
-    from sea_torchrl.mapping import project_frame  # noqa: PLC0415
+    fused by votes with random evidence (saturated counts and weights included) on seed 0 and last-wins on
+    seed 2, or on seed 1 zero 1280-cell maps centred on 4 agents (every window on its map), by best view."""
+    from sea_torchrl.mapping import ViewEvidence, project_frame  # noqa: PLC0415
 
     depth, semantic, pose, camera, res, origin, _, _ = _mapping_frames(seed)
-    f = 160
+    f, fusion = 160, ("votes", "best_view", "last")[seed % 3]
     if seed % 3 == 1:
         depth, semantic, pose, f = depth[::8], semantic[::8], pose[::8], 1280
         origin = torch.floor(pose[:, :2] / res - f // 2) * res
-    frame = project_frame(depth, semantic, pose, camera, res, origin, backend="torch")
+    near_range = None if fusion == "last" else 1.0
+    frame = project_frame(depth, semantic, pose, camera, res, origin, backend="torch", near_range=near_range)
     g, n = torch.Generator().manual_seed(seed), depth.shape[0]
     maps = (torch.randint(0, 41, (n, f, f), generator=g, dtype=torch.uint8),
             torch.rand(n, f, f, generator=g) < 0.2, torch.rand(n, f, f, generator=g) < 0.4)
     if f == 1280:
         maps = tuple(torch.zeros_like(m) for m in maps)
-    return (*maps, frame), {}, lambda result, args, kwargs: (result, args[:3])
+    evidence = None
+    if fusion != "last":
+        views, score, runner, runner_score = (
+            torch.randint(low, high, (n, f, f), generator=g, dtype=torch.uint8)
+            for low, high in ((250, 256), (0, 256), (0, 41), (0, 256))
+        )
+        runners = () if fusion == "best_view" else (runner, runner_score.minimum(score))
+        evidence = ViewEvidence(views, score, *runners)
+        if f == 1280:
+            evidence = ViewEvidence(*(None if m is None else torch.zeros_like(m) for m in evidence))
+    return (*maps, frame, evidence), {}, lambda result, args, kwargs: (result, args[:3], args[4])
 
 
 def _coverage_deltas(seed: int):

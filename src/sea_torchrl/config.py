@@ -23,7 +23,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from sea_torchrl.backend import BACKENDS
 from sea_torchrl.camera import Camera
+from sea_torchrl.mapping.evidence import DEFAULT_FUSION, FUSION_MODES
 from sea_torchrl.mapping.projection import HeightBands
+from sea_torchrl.mapping.view_quality import NEAR_RANGE
 from sea_torchrl.planning.controller import GOAL_RADIUS_M, PERIOD, REACH_RADIUS_M, REPLAN_INTERVAL
 from sea_torchrl.sim.scenes import SCENE_ORDERS, SPLIT_SEEDS, HouseSpec
 from sea_torchrl.sim.segmentation import SegmentationNoise
@@ -89,11 +91,27 @@ class MappingConfig:
     map_size: int = HouseSpec.map_size
     local_size: int = 128  # M, local map cells per side around the agent (paper: 128 = 4.8 m)
     bands: HeightBands = field(default_factory=HeightBands)
+    # How a new view of a cell changes its label: last (the newest wins), best_view (the best view so far,
+    # by range and incidence), votes (quality-weighted votes for two classes); docs/mapping.md
+    fusion: str = DEFAULT_FUSION
+    near_range: float = NEAR_RANGE  # metres: views from this close rank by their incidence alone
+    # SEA III.D literally (needs completion.enabled): observed cells keep the confidence net's m_conf, and
+    # mask_conf gates the paper's M_proj and M_cmplt per goal period (docs/mapping.md, Confidence gate)
+    confidence_gate: bool = False
 
     def __post_init__(self) -> None:
         check(
             isinstance(self.local_size, int) and 1 <= self.local_size <= self.map_size,
             f"need 1 <= local_size <= map_size; got local_size={self.local_size}, map_size={self.map_size}",
+        )
+        check(self.fusion in FUSION_MODES, f"fusion must be one of {FUSION_MODES}; got {self.fusion!r}")
+        check(
+            isinstance(self.near_range, int | float) and 0 < self.near_range < float("inf"),
+            f"near_range must be a finite number of metres > 0; got {self.near_range!r}",
+        )
+        check(
+            isinstance(self.confidence_gate, bool),
+            f"confidence_gate must be true or false; got {self.confidence_gate!r}",
         )
 
 
@@ -193,6 +211,11 @@ class RunConfig:
         check(
             self.backend != "kernel" or self.device == "cpu",
             f"backend 'kernel' runs on a CPU only; got device {self.device!r} (use auto or torch)",
+        )
+        check(
+            not self.mapping.confidence_gate or self.completion.enabled,
+            "mapping.confidence_gate must be false without completion.enabled (it gates by the completion's "
+            "confidence); got true",
         )
 
 

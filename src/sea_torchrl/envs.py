@@ -84,6 +84,8 @@ def make_mapping(cfg: RunConfig, resolution: float, near_floor: bool = False) ->
         bands=m.bands,
         near_floor=near_floor,
         backend=cfg.backend,
+        fusion=m.fusion,
+        near_range=m.near_range,
     )
 
 
@@ -154,7 +156,7 @@ def make_env(
         ClosedLoopMultiAction(controller, steps=cfg.planner.goal_period, decision_spec=decision)
     )
     if nets is not None:
-        add_completion(low, *nets)
+        add_completion(low, *nets, confidence_gate=cfg.mapping.confidence_gate)
     low.append_transform(make_reward(cfg, low.base_env.scenes.resolution))
     return low
 
@@ -180,7 +182,9 @@ def make_reward(cfg: RunConfig, resolution: float) -> SEAReward:
     )
 
 
-def add_completion(env: TransformedEnv, completion: nn.Module, confidence: nn.Module) -> TransformedEnv:
+def add_completion(
+    env: TransformedEnv, completion: nn.Module, confidence: nn.Module, confidence_gate: bool = False
+) -> TransformedEnv:
     """Append SEA's local and full mappers (III.B, III.D) to ``env``, in place, and return it.
 
     :class:`MapCompletion` (``m_cmplt``), :class:`ConfidenceEstimation` (``m_conf``; it reads ``m_pred``
@@ -193,9 +197,11 @@ def add_completion(env: TransformedEnv, completion: nn.Module, confidence: nn.Mo
         completion: ``m_proj -> m_pred`` logits network (e.g. from
             :func:`~sea_torchrl.models.checkpoint.load_completion_checkpoint`).
         confidence: ``(m_pred, m_proj) -> confidence logits`` network.
+        confidence_gate: SEA III.D read literally (``mapping.confidence_gate``): observed cells keep the
+            network's confidence and ``mask_conf`` gates the paper's M_proj, on which M_cmplt is built.
     """
     env.append_transform(MapCompletion(completion))
-    env.append_transform(ConfidenceEstimation(confidence))
-    env.append_transform(ConfidenceAwareFullMapper())
+    env.append_transform(ConfidenceEstimation(confidence, trust_observed=not confidence_gate))
+    env.append_transform(ConfidenceAwareFullMapper(confidence_gate=confidence_gate))
     env.append_transform(CompletedMapMetrics())
     return env

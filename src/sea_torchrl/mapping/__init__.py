@@ -3,10 +3,11 @@ functions over ``(N, ...)`` tensors (any device; compiled CPU kernels behind ``b
 
 The public catalogue, one module per stage: :mod:`~sea_torchrl.mapping.projection` (a frame into the cells it
 observes), :mod:`~sea_torchrl.mapping.frame` (the records passed on), :mod:`~sea_torchrl.mapping.fusion`
-(into the full maps), :mod:`~sea_torchrl.mapping.near_floor` (the free floor below the image),
-:mod:`~sea_torchrl.mapping.crops` (local maps), :mod:`~sea_torchrl.mapping.metrics` (CovP / ASCP, CovC /
-ASCC) and :mod:`~sea_torchrl.mapping.confidence_fusion` (local completed maps into full ones). Modules and
-names with a leading underscore (the kernels, the shared ray tables, the input checks) are private.
+(into the full maps, by the rules and evidence of :mod:`~sea_torchrl.mapping.evidence`, views ranked by
+:mod:`~sea_torchrl.mapping.view_quality`), :mod:`~sea_torchrl.mapping.near_floor` (the free floor below the
+image), :mod:`~sea_torchrl.mapping.crops` (local maps), :mod:`~sea_torchrl.mapping.metrics` (CovP / ASCP,
+CovC / ASCC) and :mod:`~sea_torchrl.mapping.confidence_fusion` (local completed maps into full ones). Modules
+and names with a leading underscore (the kernels, the shared ray tables, the input checks) are private.
 
 Examples:
     >>> import torch
@@ -20,10 +21,20 @@ from sea_torchrl.mapping.confidence_fusion import (
     completed_map,
     dequantize_confidence,
     fuse_confidence,
+    gate_projected,
     quantize_confidence,
     window_cells,
 )
 from sea_torchrl.mapping.crops import crop_at, local_crop
+from sea_torchrl.mapping.evidence import (
+    DEFAULT_FUSION,
+    FUSION_MODES,
+    MAX_WEIGHT,
+    VOTE_SHIFT,
+    ViewEvidence,
+    check_fusion,
+    vote_weight,
+)
 from sea_torchrl.mapping.frame import HEIGHT_LEVELS, SURFACE_NUDGE_CELLS, FrameProjection, FusedCells
 from sea_torchrl.mapping.fusion import fuse_window
 from sea_torchrl.mapping.metrics import (
@@ -43,6 +54,7 @@ from sea_torchrl.mapping.projection import (
     project_frame,
     window_size,
 )
+from sea_torchrl.mapping.view_quality import NEAR_RANGE, QUALITY_LEVELS, check_near_range, view_quality
 
 __all__ = [
     # projection of a frame
@@ -56,8 +68,20 @@ __all__ = [
     "FusedCells",
     "HEIGHT_LEVELS",
     "SURFACE_NUDGE_CELLS",
-    # fusion, near floor, crops
+    # view quality
+    "NEAR_RANGE",
+    "QUALITY_LEVELS",
+    "check_near_range",
+    "view_quality",
+    # fusion and its evidence, near floor, crops
     "fuse_window",
+    "DEFAULT_FUSION",
+    "FUSION_MODES",
+    "MAX_WEIGHT",
+    "VOTE_SHIFT",
+    "ViewEvidence",
+    "check_fusion",
+    "vote_weight",
     "blind_floor_distance",
     "mark_near_floor",
     "near_floor_cells",
@@ -76,6 +100,7 @@ __all__ = [
     "completed_map",
     "dequantize_confidence",
     "fuse_confidence",
+    "gate_projected",
     "quantize_confidence",
     "window_cells",
 ]

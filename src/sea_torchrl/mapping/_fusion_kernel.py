@@ -16,6 +16,7 @@ import torch
 
 from sea_torchrl.backend import kernel_threads
 from sea_torchrl.kernel_math import quotient
+from sea_torchrl.mapping.evidence import FUSION_MODES, MAX_WEIGHT, VOTE_SHIFT, ViewEvidence
 from sea_torchrl.mapping.frame import CLASS_MASK, OBSTACLE_KEY, FrameProjection, FusedCells
 
 
@@ -29,6 +30,10 @@ class _FuseArrays(NamedTuple):
         size: S, the window side.
         height, width: the maps' H and W.
         labels: (n * H * W,) uint8, obstacle and explored (n * H * W,) bool: the flat maps, updated in place.
+        mode: 0 ``last``, 1 ``best_view``, 2 ``votes`` (``evidence.FUSION_MODES`` order).
+        quality: (K,) uint8 the listed cells' view quality (empty for ``last``).
+        views, score, runner, runner_score: (n * H * W,) uint8 the flat evidence maps, updated in place
+            (empty where the mode keeps none).
         target, before, after: (K,) int64, uint8, uint8 out: the map cells written (window cells off the map
             skipped, order kept) and their labels before and after.
     """
@@ -42,6 +47,12 @@ class _FuseArrays(NamedTuple):
     labels: np.ndarray
     obstacle: np.ndarray
     explored: np.ndarray
+    mode: int
+    quality: np.ndarray
+    views: np.ndarray
+    score: np.ndarray
+    runner: np.ndarray
+    runner_score: np.ndarray
     target: np.ndarray
     before: np.ndarray
     after: np.ndarray
@@ -49,7 +60,7 @@ class _FuseArrays(NamedTuple):
 
 def fuse_window_kernel(
     full_labels: torch.Tensor, full_obstacle: torch.Tensor, full_explored: torch.Tensor,
-    frame: FrameProjection,
+    frame: FrameProjection, evidence: ViewEvidence | None,
 ) -> FusedCells:
     """``fuse_window`` by the compiled loop: its arguments, checked, on a CPU.
 
@@ -60,12 +71,17 @@ def fuse_window_kernel(
     k = frame.cells.numel()
     target = torch.empty(k, dtype=torch.int64)
     before, after = torch.empty(k, dtype=torch.uint8), torch.empty(k, dtype=torch.uint8)
+    none = torch.empty(0, dtype=torch.uint8)
+    mode = 0 if evidence is None else FUSION_MODES.index(evidence.mode)
+    quality = none if evidence is None else frame.quality.contiguous()
+    grids = [none if grid is None else grid.view(-1) for grid in (evidence or ViewEvidence(none, none))]
     kernel_threads()
     count = _fuse_cells(_FuseArrays(
         frame.cells.contiguous().numpy(), frame.keys.contiguous().numpy(),
         frame.corner.to(torch.int64).contiguous().numpy(), frame.size, height, width,
         full_labels.view(-1).numpy(), full_obstacle.view(-1).numpy(), full_explored.view(-1).numpy(),
-        target.numpy(), before.numpy(), after.numpy(),
+        mode, quality.numpy(), *(grid.numpy() for grid in grids), target.numpy(), before.numpy(),
+        after.numpy(),
     ))
     if count < 0:
         raise ValueError("frame.cells must list each env's window cells in env order, as project_frame does")
@@ -91,6 +107,12 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
     labels = arrays.labels
     obstacle = arrays.obstacle
     explored = arrays.explored
+    mode = arrays.mode
+    quality = arrays.quality
+    views = arrays.views
+    score = arrays.score
+    runner = arrays.runner
+    runner_score = arrays.runner_score
     target = arrays.target
     before = arrays.before
     after = arrays.after
@@ -119,8 +141,10 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
         return -1
     for i in range(n):
         written[i + 1] += written[i]
+    # The evidence after each listing, written once all are read (empty where the mode keeps none).
+    evidence = np.empty((4, written[n] if mode > 0 else 0), np.uint8)
     for i in numba.prange(n):
-        # Every label before any write: a cell listed twice reads the same label both times.
+        # Every value before any write: a cell listed twice reads the same values both times.
         o = written[i]
         for j in range(bounds[i], bounds[i + 1]):
             t = mapped[j]
@@ -128,7 +152,17 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
                 label = np.uint8(keys[j] & CLASS_MASK)
                 target[o] = t
                 before[o] = labels[t]
-                after[o] = before[o] if label == 0 else label  # void keeps the class
+                if mode == 0:
+                    after[o] = before[o] if label == 0 else label  # void keeps the class
+                else:
+                    seen = views[t]
+                    evidence[0, o] = seen + (seen < 255)  # saturating
+                    if mode == 1:
+                        after[o], evidence[1, o] = _best_view(label, quality[j], before[o], score[t])
+                    else:
+                        after[o], evidence[1, o], evidence[2, o], evidence[3, o] = _votes(
+                            label, quality[j], before[o], score[t], runner[t], runner_score[t]
+                        )
                 o += 1
         o = written[i]
         for j in range(bounds[i], bounds[i + 1]):
@@ -137,5 +171,39 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
                 explored[t] = True
                 obstacle[t] |= keys[j] >= OBSTACLE_KEY
                 labels[t] = after[o]
+                if mode > 0:
+                    views[t], score[t] = evidence[0, o], evidence[1, o]
+                if mode == 2:
+                    runner[t], runner_score[t] = evidence[2, o], evidence[3, o]
                 o += 1
     return written[n]
+
+
+@numba.njit(cache=True, inline="always")
+def _best_view(label, quality, held_label, held_quality):  # pragma: no cover - compiled
+    """``best_view`` of one listing: (label, quality) after; at least as good replaces (ties: the newest)."""
+    if label > 0 and quality >= held_quality:
+        return label, quality
+    return held_label, held_quality
+
+
+@numba.njit(cache=True, inline="always")
+def _votes(label, quality, leader, lead_weight, runner, runner_weight):  # pragma: no cover - compiled
+    """``votes`` of one listing: (leader, its weight, runner-up, its weight) after, as uint8."""
+    lead, second = np.int32(leader), np.int32(runner)
+    lead_w, second_w = np.int32(lead_weight), np.int32(runner_weight)
+    vote, weight = np.int32(label), (np.int32(quality) >> VOTE_SHIFT) + 1
+    if vote > 0:
+        if vote == lead:
+            lead_w += weight
+        elif vote == second:
+            second_w += weight
+        elif weight >= second_w:
+            second, second_w = vote, weight
+        else:
+            second_w -= weight
+    if second_w > lead_w:  # strictly: a tie keeps the held label
+        lead, second, lead_w, second_w = second, lead, second_w, lead_w
+    if lead_w > MAX_WEIGHT:
+        lead_w, second_w = lead_w >> 1, second_w >> 1
+    return np.uint8(lead), np.uint8(lead_w), np.uint8(second), np.uint8(second_w)

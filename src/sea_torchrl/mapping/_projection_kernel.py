@@ -17,7 +17,8 @@ import torch
 from sea_torchrl.backend import kernel_threads
 from sea_torchrl.camera import Camera
 from sea_torchrl.kernel_math import fma32
-from sea_torchrl.mapping._rays import frame_rays
+from sea_torchrl.mapping._rays import frame_rays, view_tables
+from sea_torchrl.mapping._view_quality_kernel import view_quality_row
 from sea_torchrl.mapping.frame import CLASS_BITS, HEIGHT_LEVELS, FrameProjection
 
 
@@ -34,8 +35,12 @@ class _ProjectArrays(NamedTuple):
         start: (n, 2) float32 agent position in window cells ``(col, row)``.
         step_col, step_row: (n, w) float32 window cells per metre of depth along each column's ray.
         size: S, the window side in cells.
+        near: float32 metres, the view quality's ``near_range``; 0 = no quality.
+        left, up, ray: (w,), (h,), (h, w) float32, the pixels' ray slopes and lengths (``_rays.view_tables``).
+        slope_col, slope_row: float32 slope change per pixel along columns and rows (1 / fx, 1 / fy).
         cells: (n * (h - first_row) * w,) int64 out, the listed cells ``i * S * S + row * S + col``.
         keys: the same length, int16 out, each listed cell's key (its top-most point).
+        quality: the same length uint8 out (empty when ``near`` is 0), each listed cell's view quality.
     """
 
     depth: np.ndarray
@@ -49,13 +54,20 @@ class _ProjectArrays(NamedTuple):
     step_col: np.ndarray
     step_row: np.ndarray
     size: int
+    near: np.float32
+    left: np.ndarray
+    up: np.ndarray
+    ray: np.ndarray
+    slope_col: np.float32
+    slope_row: np.float32
     cells: np.ndarray
     keys: np.ndarray
+    quality: np.ndarray
 
 
 def project_frame_kernel(
     depth: torch.Tensor, semantic: torch.Tensor, pose: torch.Tensor, camera: Camera, resolution: float,
-    origin: torch.Tensor, bands,
+    origin: torch.Tensor, bands, near_range: float | None,
 ) -> FrameProjection:
     """``project_frame`` by the compiled loop: its arguments, checked, with ``semantic`` (N, 1, h, w) and
     ``bands`` a :class:`~sea_torchrl.mapping.projection.HeightBands`, on a CPU."""
@@ -63,15 +75,20 @@ def project_frame_kernel(
     rays = frame_rays(pose, camera, resolution, origin, bands.obstacle_low, bands.obstacle_high, depth.device)
     listed = torch.empty(n * (h - rays.first_row) * w, dtype=torch.int64)
     keys = torch.empty(listed.shape, dtype=torch.int16)
+    quality = torch.empty(0 if near_range is None else listed.shape[0], dtype=torch.uint8)
+    left, up, ray = view_tables(camera)
     kernel_threads()
     count = _project_pixels(_ProjectArrays(
         depth[:, 0].to(torch.float32).contiguous().numpy(), semantic[:, 0].contiguous().numpy(),
         rays.first_row, rays.level_per_metre.numpy(), np.float32(rays.camera_level),
         np.float32(camera.max_depth), np.float32(rays.nudge), rays.start.numpy(), rays.step_col.numpy(),
-        rays.step_row.numpy(), rays.size, listed.numpy(), keys.numpy(),
+        rays.step_row.numpy(), rays.size, np.float32(near_range or 0.0), left.numpy(), up.numpy(),
+        ray.numpy(), np.float32(1.0 / camera.fx), np.float32(1.0 / camera.fy), listed.numpy(), keys.numpy(),
+        quality.numpy(),
     ))
     corner = rays.agent_cell - rays.size // 2
-    return FrameProjection(cells=listed[:count], keys=keys[:count], corner=corner, size=rays.size)
+    return FrameProjection(cells=listed[:count], keys=keys[:count], corner=corner, size=rays.size,
+                           quality=None if near_range is None else quality[:count])
 
 
 @numba.njit(parallel=True, cache=True, nogil=True)
@@ -94,9 +111,17 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
     step_col = arrays.step_col
     step_row = arrays.step_row
     size = arrays.size
+    near = arrays.near
+    left = arrays.left
+    up = arrays.up
+    ray = arrays.ray
+    slope_col = arrays.slope_col
+    slope_row = arrays.slope_row
     cells = arrays.cells
     keys = arrays.keys
+    quality = arrays.quality
     n, h, w = depth.shape
+    rated = near > 0  # the cells' view quality wanted
     rows = h - first_row
     pixels, window = rows * w, size * size
     zero, top = np.float32(0.0), np.float32(2 * HEIGHT_LEVELS)
@@ -108,10 +133,16 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
     new = np.empty((n, rows, w), np.uint8)
     order = np.empty((n, pixels + 1), np.int32)  # each env's listed pixels (+1: a branch-free compaction)
     scratch = np.empty((n, window), np.int16)  # each env's window of keys, cleared where a point lands
+    # With quality: each pixel's, and each env's window of the best quality among its top-most points.
+    pixel_quality = np.empty((n, rows if rated else 0, w), np.uint8)
+    best = np.empty((n, window if rated else 0), np.uint8)
     listed = np.zeros(n + 1, np.int64)  # then the offset of each env's part of the lists
     for i in numba.prange(n):
         col0, row0, gain_col, gain_row = start[i, 0], start[i, 1], step_col[i], step_row[i]
         for r in range(rows):
+            if rated:
+                view_quality_row(depth[i], first_row + r, left, up, ray, slope_col, slope_row, near,
+                                 pixel_quality[i, r])
             gain = level_per_metre[r]
             d_row, s_row = depth[i, first_row + r], semantic[i, first_row + r]
             c_row, k_row = cell[i, r], key[i, r]
@@ -126,6 +157,10 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
                 row = np.int32(np.floor(fma32(dist, gain_row[c], row0)))
                 c_row[c] = (row * size + col) * keep
                 k_row[c] = ((np.int16(level) << CLASS_BITS) + s_row[c]) * keep
+            if rated:
+                q_row = pixel_quality[i, r]
+                for c in range(w):
+                    q_row[c] = q_row[c] if k_row[c] > 0 else np.uint8(0)  # dropped points rank nothing
         # The torch path's list: a kept pixel whose left or upper neighbour lies in the same cell is a repeat.
         for r in range(rows):
             here, above, k_row, n_row = cell[i, r], cell[i, max(r - 1, 0)], key[i, r], new[i, r]
@@ -145,6 +180,13 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
             mine[count] = p
             count += flat_new[p]
         listed[i + 1] = count
+        if rated:  # the best quality among each cell's top-most points
+            rating, flat_quality = best[i], pixel_quality[i].ravel()
+            for p in range(pixels):
+                rating[flat_cell[p]] = 0
+            for p in range(pixels):
+                k = flat_cell[p]
+                rating[k] = max(rating[k], flat_quality[p] * (flat_key[p] == win[k]))
     for i in range(n):
         listed[i + 1] += listed[i]
     for i in numba.prange(n):
@@ -153,4 +195,8 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
             k = flat_cell[mine[j]]
             cells[o + j] = i * window + k
             keys[o + j] = win[k]
+        if rated:
+            rating = best[i]
+            for j in range(listed[i + 1] - o):
+                quality[o + j] = rating[flat_cell[mine[j]]]
     return listed[n]

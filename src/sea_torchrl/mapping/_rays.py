@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import torch
 
-from sea_torchrl.camera import Camera, pixel_ray_slopes
+from sea_torchrl.camera import Camera, pixel_ray_slopes, ray_lengths
 from sea_torchrl.geometry import world_to_cell
 from sea_torchrl.mapping.frame import HEIGHT_LEVELS, SURFACE_NUDGE_CELLS
 
@@ -99,6 +99,19 @@ def _ray_tables(
     step = (obstacle_high - obstacle_low) / HEIGHT_LEVELS
     camera_level = (camera.mount_height - obstacle_low) / step + HEIGHT_LEVELS
     return left, first_row, up[first_row:] / step, camera_level
+
+
+def view_tables(camera: Camera) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """What :func:`~sea_torchrl.camera.view_geometry` derives from the camera alone, as it computes it, for
+    the projection kernel's view quality: each column's left slope (w,), each row's up slope (h,) and each
+    pixel's ray length (h, w) (:func:`~sea_torchrl.camera.ray_lengths`), float32 on the CPU."""
+    return _view_tables(dataclasses.astuple(camera))
+
+
+@functools.lru_cache(maxsize=16)
+def _view_tables(camera_fields: tuple) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    camera = Camera(*camera_fields)
+    return (*pixel_ray_slopes(camera), ray_lengths(camera))
 
 
 def near_floor_rays(

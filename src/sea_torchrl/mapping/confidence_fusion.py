@@ -14,6 +14,14 @@ that cell. Each goal period's local ``m_cmplt`` and ``m_conf`` (M x M crops at `
 carry confidence 1), the guess elsewhere. So M_cmplt equals M_proj on every observed cell, and a later
 low-confidence guess never overwrites an earlier confident one.
 
+**The confidence gate (SEA III.D read literally).** The paper applies ``mask_conf`` to ``m_proj`` as well as
+to ``m_cmplt`` before stitching them into M_proj and M_cmplt, with ``m_conf`` the network's confidence on
+every cell. With the gate, observed cells keep the network's confidence (not 1), so ``mask_conf`` decides
+for them too, and :func:`gate_projected` keeps the paper's M_proj, ``gated`` (N, F, F) uint8: on the window,
+``gated = m_proj`` where ``mask_conf`` and ``m_proj`` knows the class, unchanged elsewhere. M_cmplt is then
+``completed_map(gated, guess)``, which equals ``guess``: where ``gated`` was written, ``guess`` was written
+in the same fusion with ``m_cmplt``, which equals ``m_proj`` on observed cells.
+
 **Confidence levels.** M_conf is stored quantised in one byte (:func:`quantize_confidence`): level 0 means
 "never covered", and a confidence ``c`` in [0, 1] is level ``1 + round(254 c)`` (1..255, steps of 1/254).
 float32 maps would be 420 MB at N = 64, F = 1280; levels are a quarter of that, and because every covered cell
@@ -203,6 +211,51 @@ def fuse_confidence(
     flat_conf.index_put_((cells,), torch.where(mask, level, held))
     flat_guess.index_put_((cells,), torch.where(mask, m_cmplt.to(guess.device), flat_guess.take(cells)))
     return mask
+
+
+def gate_projected(
+    gated: torch.Tensor,
+    m_proj: torch.Tensor,
+    mask_conf: torch.Tensor,
+    corner: torch.Tensor,
+    envs: torch.Tensor | None = None,
+) -> None:
+    """SEA III.D's stitching of M_proj, in place: a local projected map enters only where ``mask_conf``.
+
+    On each env's window: ``gated = m_proj`` where ``mask_conf`` and ``m_proj > 0`` (a known class; an
+    unknown cell never erases one), unchanged elsewhere.
+
+    Args:
+        gated: (N, F, F) uint8 contiguous, the gated M_proj (0 = unknown); updated in place.
+        m_proj: (K, M, M) uint8, the local projected maps (K = N without ``envs``).
+        mask_conf: (K, M, M) bool, from :func:`fuse_confidence` of the same local maps.
+        corner: (K, 2) integer, full-map ``row, col`` of each local map's cell (0, 0), as for
+            :func:`fuse_confidence`.
+        envs: optional (K,) int64, distinct, the env of each local map; default ``0..N-1``.
+
+    Raises:
+        TypeError, ValueError: naming the argument whose dtype or shape is wrong.
+
+    Examples:
+        >>> gated = torch.zeros(1, 3, 3, dtype=torch.uint8)
+        >>> m_proj = torch.tensor([[[4, 0], [4, 4]]], dtype=torch.uint8)
+        >>> mask = torch.tensor([[[True, True], [False, True]]])
+        >>> gate_projected(gated, m_proj, mask, torch.tensor([[0, 1]]))
+        >>> gated[0].tolist()
+        [[0, 4, 0], [0, 0, 4], [0, 0, 0]]
+    """
+    _check_full(gated, "gated")
+    if not isinstance(m_proj, torch.Tensor) or m_proj.dtype != torch.uint8 or m_proj.ndim != 3:
+        raise TypeError(f"m_proj must be (K, M, M) uint8; got {_describe(m_proj)}")
+    if not (isinstance(mask_conf, torch.Tensor) and mask_conf.dtype == torch.bool
+            and mask_conf.shape == m_proj.shape):
+        raise ValueError(
+            f"mask_conf must be m_proj's shape {tuple(m_proj.shape)}, bool; got {_describe(mask_conf)}"
+        )
+    cells = window_cells(corner.to(gated.device), m_proj.shape[-1], gated.shape[-1], envs)
+    m_proj, mask_conf = m_proj.to(gated.device), mask_conf.to(gated.device)
+    flat = gated.view(-1)
+    flat.index_put_((cells,), torch.where(mask_conf & (m_proj > 0), m_proj, flat.take(cells)))
 
 
 def completed_map(labels: torch.Tensor, guess: torch.Tensor) -> torch.Tensor:

@@ -65,12 +65,16 @@ class FrameProjection:
         keys: (K,) int16, the packed key of each listed cell (> 0).
         corner: (N, 2) int64, map cell ``(row, col)`` of window cell ``(0, 0)``; may lie off the map.
         size: S, the window's side in cells.
+        quality: (K,) uint8 or None, the view quality of each listed cell's label
+            (:mod:`~sea_torchrl.mapping.view_quality`: 255 = head-on from near, 0 = grazing or far); None
+            when the projection was not asked for it (``near_range=None``).
     """
 
     cells: torch.Tensor
     keys: torch.Tensor
     corner: torch.Tensor
     size: int
+    quality: torch.Tensor | None = None
 
     @property
     def labels(self) -> torch.Tensor:
@@ -95,7 +99,8 @@ class FrameProjection:
 
     @classmethod
     def from_maps(
-        cls, labels: torch.Tensor, obstacle: torch.Tensor, explored: torch.Tensor, corner: torch.Tensor
+        cls, labels: torch.Tensor, obstacle: torch.Tensor, explored: torch.Tensor, corner: torch.Tensor,
+        quality: torch.Tensor | None = None,
     ) -> FrameProjection:
         """A window given as dense maps: another projector's output, or a hand-made window.
 
@@ -104,6 +109,7 @@ class FrameProjection:
             obstacle: (N, S, S) bool; implies explored.
             explored: (N, S, S) bool.
             corner: (N, 2) integer map cell of window cell ``(0, 0)``.
+            quality: optional (N, S, S) uint8 view quality of each cell's label (read where listed).
 
         Examples:
             >>> win = torch.tensor([[[0, 3], [2, 0]]], dtype=torch.uint8)
@@ -123,11 +129,16 @@ class FrameProjection:
         if size * size >= MAX_WINDOW_CELLS:
             raise ValueError(f"windows must have fewer than {MAX_WINDOW_CELLS} cells; got {size} x {size}")
         check_cells(corner, "corner", n)
+        if quality is not None and (quality.shape != labels.shape or quality.dtype != torch.uint8):
+            raise ValueError(
+                f"quality must be {tuple(labels.shape)} uint8; got {tuple(quality.shape)} {quality.dtype}"
+            )
         cells = (explored | obstacle).reshape(-1).nonzero().squeeze(1)
         # One point per cell: a level of 1 (floor band) or HEIGHT_LEVELS (obstacle band) ranks it.
         level = torch.where(obstacle.reshape(-1)[cells], HEIGHT_LEVELS, 1)
         keys = (level * (1 << CLASS_BITS) + labels.reshape(-1)[cells]).to(torch.int16)
-        return cls(cells=cells, keys=keys, corner=corner.to(torch.int64), size=size)
+        listed_quality = None if quality is None else quality.reshape(-1)[cells]
+        return cls(cells=cells, keys=keys, corner=corner.to(torch.int64), size=size, quality=listed_quality)
 
 
 class FusedCells(NamedTuple):

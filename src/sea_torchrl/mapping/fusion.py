@@ -3,7 +3,9 @@
 :func:`fuse_window` writes a :class:`~sea_torchrl.mapping.frame.FrameProjection` (from
 :func:`~sea_torchrl.mapping.projection.project_frame` on the same map grid) into the full maps, visiting only
 the cells the frame observed, and returns what it wrote (:class:`~sea_torchrl.mapping.frame.FusedCells`) for
-incremental metrics (:func:`~sea_torchrl.mapping.metrics.coverage_deltas`).
+incremental metrics (:func:`~sea_torchrl.mapping.metrics.coverage_deltas`). With
+:class:`~sea_torchrl.mapping.evidence.ViewEvidence` it fuses by evidence (the best view, or quality-weighted
+votes) instead of letting the newest view win.
 
 Examples:
     >>> from sea_torchrl.mapping.frame import FrameProjection
@@ -22,6 +24,7 @@ import torch
 
 from sea_torchrl.backend import check_backend, use_kernel
 from sea_torchrl.mapping._checks import check_cells
+from sea_torchrl.mapping.evidence import MAX_WEIGHT, ViewEvidence, vote_weight
 from sea_torchrl.mapping.frame import CLASS_MASK, OBSTACLE_KEY, FrameProjection, FusedCells
 
 
@@ -31,6 +34,7 @@ def fuse_window(
     full_explored: torch.Tensor,
     frame: FrameProjection,
     backend: str = "auto",
+    evidence: ViewEvidence | None = None,
 ) -> FusedCells:
     """Write one frame's window into the full maps, in place, touching only the cells the frame observed.
 
@@ -38,9 +42,16 @@ def fuse_window(
 
     Per observed cell:
 
-    - labels: a non-void frame label overwrites the stored one (the newest view of a cell is the best
-      informed: the agent has usually come closer, and the scene is static); a void label (seen, but class
-      unknown to the segmenter) keeps the stored class.
+    - labels, without ``evidence`` (``fusion="last"``): a non-void frame label overwrites the stored one;
+      a void label (seen, but class unknown to the segmenter) keeps the stored class.
+    - labels, with ``evidence`` (:mod:`~sea_torchrl.mapping.evidence`), by ``frame.quality``:
+      ``best_view`` (``evidence.runner`` is None): a non-void label whose quality is at least the held
+      one's (``evidence.score``) replaces the label and its quality; ``votes``: a non-void label adds its
+      :func:`~sea_torchrl.mapping.evidence.vote_weight` to its class if that is the held or the runner-up
+      one; another class takes the runner-up's place if it weighs at least as much, else lowers the
+      runner-up's weight by its own; the runner-up becomes the label when it weighs strictly more; weights
+      past 255 halve both. Either way ``evidence.views`` counts the frame (saturating at 255), and a cell
+      listed twice in a frame counts once.
     - explored: accumulates (logical or).
     - obstacle: accumulates (logical or, SemExp's max); a later floor-only view never clears it. A planner
       needs obstacle maps without holes: an obstacle cell can show only floor-band points from some views
@@ -60,6 +71,9 @@ def fuse_window(
             loop of ``mapping._fusion_kernel`` (the same maps and
             :class:`~sea_torchrl.mapping.frame.FusedCells`; it needs ``frame.cells`` in env order, as
             :func:`~sea_torchrl.mapping.projection.project_frame` lists them).
+        evidence: None (``last``), or the :class:`~sea_torchrl.mapping.evidence.ViewEvidence` of the full
+            maps, (N, H, W) uint8 each, contiguous, updated in place; it needs ``frame.quality``
+            (``project_frame(..., near_range=...)``).
 
     Examples:
         >>> labels = torch.zeros(1, 4, 4, dtype=torch.uint8)
@@ -81,32 +95,90 @@ def fuse_window(
     check_cells(frame.corner, "frame.corner", n)
     if cells.device != full_labels.device:
         raise ValueError(f"frame is on {cells.device}, the full maps on {full_labels.device}: use one device")
+    if evidence is not None:
+        _check_evidence(evidence, full_labels, frame)
     if use_kernel(backend, cells.device):  # numba loads slowly: its kernels are imported on first use
         from sea_torchrl.mapping._fusion_kernel import fuse_window_kernel as body  # noqa: PLC0415
     else:
         body = _fuse_window_torch
-    return body(full_labels, full_obstacle, full_explored, frame)
+    return body(full_labels, full_obstacle, full_explored, frame, evidence)
 
 
 def _fuse_window_torch(
     full_labels: torch.Tensor, full_obstacle: torch.Tensor, full_explored: torch.Tensor,
-    frame: FrameProjection,
+    frame: FrameProjection, evidence: ViewEvidence | None,
 ) -> FusedCells:
     """:func:`fuse_window` in torch ops: its arguments, checked."""
     _, height, width = full_labels.shape
-    # A cell listed twice gets equal writes, so the result is deterministic without a sort.
-    target, key = _fuse_targets(frame, height, width)
+    # A cell listed twice gets equal writes (all read before any write), so the result is deterministic
+    # without a sort.
+    target, key, quality = _fuse_targets(frame, height, width)
     full_explored.view(-1).index_fill_(0, target, True)
     full_obstacle.view(-1).scatter_reduce_(0, target, key >= OBSTACLE_KEY, reduce="amax")
     label = (key & CLASS_MASK).to(torch.uint8)
     before = full_labels.take(target)
-    after = before * (label == 0) + label  # void keeps the class
+    if evidence is None:
+        after = before * (label == 0) + label  # void keeps the class
+    else:
+        views = evidence.views.view(-1)
+        seen = views.take(target)
+        if evidence.runner is None:
+            after = _best_view(evidence, target, label, quality, before)
+        else:
+            after = _votes(evidence, target, label, quality, before)
+        views.put_(target, seen + (seen < 255))  # saturating
     full_labels.put_(target, after)
     return FusedCells(target=target, before=before, after=after)
 
 
-def _fuse_targets(frame: FrameProjection, height: int, width: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Flat full-map cell and key of each of ``frame.cells`` on the map: (K',) int64 and int16."""
+def _best_view(
+    evidence: ViewEvidence, target: torch.Tensor, label: torch.Tensor, quality: torch.Tensor,
+    before: torch.Tensor,
+) -> torch.Tensor:
+    """``best_view`` on the listed cells: the labels after, (K',) uint8; ``evidence.score`` updated."""
+    score = evidence.score.view(-1)
+    held = score.take(target)
+    better = (label > 0) & (quality >= held)  # at least as good: ties go to the newest view
+    score.put_(target, torch.where(better, quality, held))
+    return torch.where(better, label, before)
+
+
+def _votes(
+    evidence: ViewEvidence, target: torch.Tensor, label: torch.Tensor, quality: torch.Tensor,
+    before: torch.Tensor,
+) -> torch.Tensor:
+    """``votes`` on the listed cells: the labels after, (K',) uint8; the evidence's weights updated."""
+    grids = [grid.view(-1) for grid in (evidence.score, evidence.runner, evidence.runner_score)]
+    leader, runner = before.to(torch.int32), grids[1].take(target).to(torch.int32)
+    lead_weight = grids[0].take(target).to(torch.int32)
+    runner_weight = grids[2].take(target).to(torch.int32)
+    vote, weight = label.to(torch.int32), vote_weight(quality)
+    for_leader = (vote > 0) & (vote == leader)
+    for_runner = (vote > 0) & ~for_leader & (vote == runner)
+    other = (vote > 0) & ~for_leader & ~for_runner
+    replace = other & (weight >= runner_weight)
+    lead_weight = lead_weight + weight * for_leader
+    runner_weight = torch.where(
+        for_runner, runner_weight + weight,
+        torch.where(replace, weight, torch.where(other, runner_weight - weight, runner_weight)),
+    )
+    runner = torch.where(replace, vote, runner)
+    swap = runner_weight > lead_weight  # strictly: a tie keeps the held label
+    leader, runner = torch.where(swap, runner, leader), torch.where(swap, leader, runner)
+    lead_weight, runner_weight = (torch.where(swap, runner_weight, lead_weight),
+                                  torch.where(swap, lead_weight, runner_weight))
+    full = lead_weight > MAX_WEIGHT
+    lead_weight, runner_weight = lead_weight >> full.int(), runner_weight >> full.int()
+    for grid, value in zip(grids, (lead_weight, runner, runner_weight), strict=True):
+        grid.put_(target, value.to(torch.uint8))
+    return leader.to(torch.uint8)
+
+
+def _fuse_targets(
+    frame: FrameProjection, height: int, width: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    """Flat full-map cell, key and quality (None without) of each of ``frame.cells`` on the map: (K',) int64,
+    int16 and uint8."""
     size, corner, cells = frame.size, frame.corner.to(frame.cells.device), frame.cells
     n = corner.shape[0]
     # Env, then window row, by float division: exact, as (index + 0.5) / divisor stays off integers (float64
@@ -119,12 +191,30 @@ def _fuse_targets(frame: FrameProjection, height: int, width: int) -> tuple[torc
     if bool(((corner >= 0) & (corner + size <= bound)).all()):  # every window on its map: the usual case
         shift = env_start + corner[:, 0] * width + corner[:, 1]  # (N,)
         target = row.mul_(width - size).add_(local).add_(shift.take(env))  # flat corner + (row, col)
-        return target, frame.keys
+        return target, frame.keys, frame.quality
     col = local - row * size + corner.take(env * 2 + 1)
     row += corner.take(env * 2)
     inside = (row >= 0) & (row < height) & (col >= 0) & (col < width)
     target = row.mul_(width).add_(col).add_(env_start.take(env))
-    return target[inside], frame.keys[inside]
+    return target[inside], frame.keys[inside], None if frame.quality is None else frame.quality[inside]
+
+
+def _check_evidence(evidence: ViewEvidence, labels: torch.Tensor, frame: FrameProjection) -> None:
+    if not isinstance(evidence, ViewEvidence) or (evidence.runner is None) != (evidence.runner_score is None):
+        raise TypeError(f"evidence must be a ViewEvidence with both or neither runner maps; got {evidence!r}")
+    for name, grid in zip(ViewEvidence._fields, evidence, strict=True):
+        if grid is not None and (grid.shape != labels.shape or grid.dtype != torch.uint8
+                                 or not grid.is_contiguous() or grid.device != labels.device):
+            raise ValueError(
+                f"evidence.{name} must be contiguous {tuple(labels.shape)} uint8 on {labels.device}, as "
+                f"full_labels; got {tuple(grid.shape)} {grid.dtype} on {grid.device}"
+            )
+    quality = frame.quality
+    if quality is None or quality.shape != frame.cells.shape or quality.dtype != torch.uint8:
+        raise ValueError(
+            "evidence fusion ranks views by frame.quality, (K,) uint8: project the frame with near_range; "
+            f"got {None if quality is None else (tuple(quality.shape), quality.dtype)}"
+        )
 
 
 def _check_full_maps(

@@ -43,6 +43,7 @@ from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.mapping._checks import check_classes, check_depth, check_float, check_resolution
 from sea_torchrl.mapping._rays import frame_rays, window_half
 from sea_torchrl.mapping.frame import CLASS_BITS, HEIGHT_LEVELS, MAX_WINDOW_CELLS, FrameProjection
+from sea_torchrl.mapping.view_quality import check_near_range, view_quality
 
 
 @dataclass
@@ -185,6 +186,7 @@ def project_frame(
     origin: torch.Tensor,
     bands: HeightBands | None = None,
     backend: str = "auto",
+    near_range: float | None = None,
 ) -> FrameProjection:
     """Bin one egocentric frame per env into map-aligned cells around the agent, one label per cell.
 
@@ -214,11 +216,15 @@ def project_frame(
         bands: height bands; default ``HeightBands()``.
         backend: one of :data:`~sea_torchrl.backend.BACKENDS`: the torch ops below, or on a CPU the compiled
             loop of ``mapping._projection_kernel``, which lists the same cells in the same order with the
-            same keys.
+            same keys (and qualities).
+        near_range: metres, > 0, or None: with a number, each listed cell also carries the view quality
+            (:func:`~sea_torchrl.mapping.view_quality.view_quality` of ``depth`` with this ``near_range``)
+            of the pixel whose label it keeps: the best quality among the cell's pixels with its top-most
+            key. Evidence fusion ranks views by it; None skips the work.
 
     Returns:
         :class:`~sea_torchrl.mapping.frame.FrameProjection` with windows of side :func:`window_size`
-        ``(camera, resolution)``.
+        ``(camera, resolution)``, and ``quality`` (K,) uint8 when ``near_range`` is given (else None).
 
     Examples:
         >>> cam = Camera(image_width=2, image_height=2, hfov_deg=90.0, max_depth=2.0)
@@ -243,29 +249,37 @@ def project_frame(
     check_float(pose, "pose", 3, n)
     check_float(origin, "origin", 2, n)
     window_size(camera, resolution)  # refuses a window too large to index
+    if near_range is not None:
+        check_near_range(near_range)
     if use_kernel(backend, depth.device):  # numba loads slowly: its kernels are imported on first use
         from sea_torchrl.mapping._projection_kernel import project_frame_kernel as body  # noqa: PLC0415
     else:
         body = _project_frame_torch
-    return body(depth, semantic, pose, camera, resolution, origin, bands)
+    return body(depth, semantic, pose, camera, resolution, origin, bands, near_range)
 
 
 def _project_frame_torch(
     depth: torch.Tensor, semantic: torch.Tensor, pose: torch.Tensor, camera: Camera, resolution: float,
-    origin: torch.Tensor, bands: HeightBands,
+    origin: torch.Tensor, bands: HeightBands, near_range: float | None,
 ) -> FrameProjection:
     """:func:`project_frame` in torch ops: its arguments, checked, with ``semantic`` (N, 1, h, w)."""
     n, _, h, w = depth.shape
     device = depth.device
     rays = frame_rays(pose, camera, resolution, origin, bands.obstacle_low, bands.obstacle_high, device)
     size, first_row = rays.size, rays.first_row
-    depth = depth[:, :, first_row:].to(torch.float32)
+    depth = depth.to(torch.float32)
+    quality = None
+    if near_range is not None:
+        quality = view_quality(depth, camera, near_range)[:, None, first_row:].contiguous()
+    depth = depth[:, :, first_row:]
     semantic = semantic[:, :, first_row:]
     points = (h - first_row) * w
     level_per_metre = rays.level_per_metre.view(1, 1, -1, 1)
     level = torch.addcmul(torch.full((), rays.camera_level, device=device), depth, level_per_metre)
     keep = (depth > 0).logical_and_(depth <= camera.max_depth)  # False for NaN
     keep.logical_and_(level < 2 * HEIGHT_LEVELS)
+    if quality is not None:
+        quality.mul_(keep)  # dropped points rank nothing
     # Floor-band points more than HEIGHT_LEVELS - 1 levels below obstacle_low (0.38 m below the floor by
     # default) share level 1; level 0 is left for "no point".
     key = level.clamp_(min=1.0).to(torch.int16).mul_(1 << CLASS_BITS).add_(semantic).mul_(keep)
@@ -299,5 +313,12 @@ def _project_frame_torch(
     scratch = torch.empty(n * size * size, dtype=torch.int16, device=device)
     scratch.index_fill_(0, cells, 0)
     scratch.scatter_reduce_(0, flat, key.view(-1), reduce="amax")
+    if quality is not None:
+        # The quality of the pixels that hold their cell's top-most key, the best of them per cell.
+        winner = scratch.take(flat) == key.view(-1)
+        best = torch.empty(n * size * size, dtype=torch.uint8, device=device)
+        best.index_fill_(0, cells, 0)
+        best.scatter_reduce_(0, flat, quality.view(-1).mul_(winner), reduce="amax")
+        quality = best.take(cells)
     corner = rays.agent_cell - size // 2
-    return FrameProjection(cells=cells, keys=scratch.take(cells), corner=corner, size=size)
+    return FrameProjection(cells=cells, keys=scratch.take(cells), corner=corner, size=size, quality=quality)

@@ -69,7 +69,7 @@ class CompletedMapMetrics(AreaMetrics):
     def _recount(self, state: CompletedAreas, envs: torch.Tensor | None) -> None:
         maps = self.maps
         for chunk in env_chunks(len(state.areas), envs, state.areas.device):
-            completed = completed_map(maps.labels[chunk], maps.guess[chunk])
+            completed = completed_map(maps.projected[chunk], maps.guess[chunk])
             state.areas[chunk] = exact_areas(completed, maps.ground_truth[chunk], maps.resolution)
 
     def _write_reset(

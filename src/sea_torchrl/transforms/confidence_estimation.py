@@ -32,7 +32,8 @@ class ConfidenceEstimation(LocalMapNetwork):
       of the :class:`~sea_torchrl.transforms.map_completion.MapCompletion` before it in the same env (not
       from the tensordict: transitions carry kilobytes, m_pred is 2.7 MB per env).
     - out keys: ``m_conf`` (N, M, M) float32 in [0, 1]; observed cells (``m_proj > 0``) are 1: their class
-      is what the agent saw, and the full mapper must never let a guess overwrite them.
+      is what the agent saw, and the full mapper must never let a guess overwrite them (unless
+      ``trust_observed=False``).
     - runs: once per outer step and at reset, after :class:`MapCompletion` (after ``ClosedLoopMultiAction``).
     - state: :class:`ConfidenceState`, the last ``m_conf``, one per base env, allocated at the first reset;
       a partial reset recomputes only the envs of ``"_reset"``.
@@ -43,6 +44,9 @@ class ConfidenceEstimation(LocalMapNetwork):
     Args:
         net: ``net(m_pred (N, C, M, M) float, m_proj (N, M, M) uint8) -> (N, M, M)`` float logits, e.g.
             :class:`~sea_torchrl.models.resnet_fcn.ConfidenceNet`.
+        trust_observed: observed cells get confidence 1 (the default); False keeps the network's confidence
+            on every cell, as SEA III.D reads literally (``mapping.confidence_gate``, where ``mask_conf``
+            then gates observed cells too).
 
     Examples:
         >>> import torch
@@ -62,8 +66,9 @@ class ConfidenceEstimation(LocalMapNetwork):
         (True, False)
     """
 
-    def __init__(self, net: nn.Module) -> None:
+    def __init__(self, net: nn.Module, trust_observed: bool = True) -> None:
         super().__init__(net, "m_conf", "(m_pred, m_proj) to logits")
+        self.trust_observed = bool(trust_observed)
 
     def _new_state(self) -> ConfidenceState:
         return ConfidenceState()
@@ -73,7 +78,7 @@ class ConfidenceEstimation(LocalMapNetwork):
         if envs is not None:
             m_pred = m_pred[envs]
         m_conf = torch.sigmoid(self.net(m_pred, m_proj).float())
-        return {"m_conf": torch.where(m_proj > 0, 1.0, m_conf)}
+        return {"m_conf": torch.where(m_proj > 0, 1.0, m_conf) if self.trust_observed else m_conf}
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         proj = observation_spec["m_proj"]

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
-from sea_torchrl.mapping.confidence_fusion import fuse_confidence
+from sea_torchrl.mapping.confidence_fusion import fuse_confidence, gate_projected
 from sea_torchrl.transforms.base import EnvTransform
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
@@ -21,15 +21,19 @@ class FullMapperState:
         confidence: (N, F, F) uint8, M_conf as levels: 0 = never covered, else ``1 + round(254 c)``
             (:func:`~sea_torchrl.mapping.confidence_fusion.quantize_confidence`).
         mask_conf: (N, M, M) bool, the local cells the last fusion stitched, per env.
+        gated: (N, F, F) uint8, the paper's M_proj with the confidence gate
+            (:func:`~sea_torchrl.mapping.confidence_fusion.gate_projected`); None without it.
     """
 
     guess: torch.Tensor
     confidence: torch.Tensor
     mask_conf: torch.Tensor
+    gated: torch.Tensor | None = None
 
     def clear(self, envs: torch.Tensor | None) -> None:
         """Empty the maps of ``envs`` (all when None)."""
-        for grid in (self.guess, self.confidence, self.mask_conf):
+        gated = () if self.gated is None else (self.gated,)
+        for grid in (self.guess, self.confidence, self.mask_conf, *gated):
             if envs is None:
                 grid.zero_()
             else:
@@ -52,15 +56,25 @@ class ConfidenceAwareFullMapper(EnvTransform):
       ``confidence_full_map`` (:mod:`~sea_torchrl.transforms.full_maps`) build M_cmplt and M_conf as
       floats on demand.
     - runs: once per outer step and at reset, after :class:`ConfidenceEstimation`.
-    - state: :class:`FullMapperState`, the guess map and M_conf (N, F, F) uint8 and the last ``mask_conf``,
-      one per base env, allocated at the first reset; a reset clears and re-fuses only the envs of
-      ``"_reset"``.
+    - state: :class:`FullMapperState`, the guess map and M_conf (N, F, F) uint8 and the last ``mask_conf``
+      (with the gate also the gated M_proj, published as ``gated_labels``), one per base env, allocated at
+      the first reset; a reset clears and re-fuses only the envs of ``"_reset"``.
 
     Each fusion (:func:`~sea_torchrl.mapping.confidence_fusion.fuse_confidence`) touches only the M x M
     windows: ``mask_conf = level(m_conf) > M_conf`` (strictly; a tie keeps the earlier label), M_conf takes
     the maximum, and ``guess = m_cmplt`` where ``mask_conf``. M_cmplt is the projected label wherever one is
     known and the guess elsewhere (:func:`~sea_torchrl.mapping.confidence_fusion.completed_map`), so it
     equals M_proj on every observed cell.
+
+    With ``confidence_gate`` (SEA III.D read literally; the env's
+    :class:`~sea_torchrl.transforms.confidence_estimation.ConfidenceEstimation` must then keep the network's
+    confidence on observed cells, ``trust_observed=False``): ``mask_conf`` also gates the paper's M_proj,
+    kept here (:func:`~sea_torchrl.mapping.confidence_fusion.gate_projected`, in key ``m_proj``), and
+    M_cmplt is built on it instead of on the per-step M_proj (``FullMaps.projected``).
+
+    Args:
+        confidence_gate: keep and publish the gated M_proj (module docstring of
+            :mod:`~sea_torchrl.mapping.confidence_fusion`).
 
     Examples:
         >>> import torch
@@ -85,8 +99,10 @@ class ConfidenceAwareFullMapper(EnvTransform):
         (torch.Size([2, 256, 256]), True)
     """
 
-    def __init__(self) -> None:
-        super().__init__(in_keys=["m_cmplt", "m_conf", "agent_cell", "agent_local_cell"])
+    def __init__(self, confidence_gate: bool = False) -> None:
+        gate_keys = ["m_proj"] if confidence_gate else []
+        super().__init__(in_keys=["m_cmplt", "m_conf", "agent_cell", "agent_local_cell", *gate_keys])
+        self.confidence_gate = bool(confidence_gate)
 
     def _fuse(self, td: TensorDictBase, envs: torch.Tensor | None) -> None:
         """Fuse the local maps of ``envs`` (all when None) of ``td`` into their full maps."""
@@ -96,6 +112,9 @@ class ConfidenceAwareFullMapper(EnvTransform):
         if envs is not None:
             m_cmplt, m_conf, corner = m_cmplt[envs], m_conf[envs], corner[envs]
         mask = fuse_confidence(s.guess, s.confidence, m_cmplt, m_conf, corner, envs)
+        if s.gated is not None:
+            m_proj = td.get("m_proj")
+            gate_projected(s.gated, m_proj if envs is None else m_proj[envs], mask, corner, envs)
         if envs is None:
             s.mask_conf.copy_(mask)
         else:
@@ -106,12 +125,14 @@ class ConfidenceAwareFullMapper(EnvTransform):
         labels = self.find(SemanticMapping).maps.labels
         n, m = tensordict_reset.batch_size[0], tensordict_reset.get("m_cmplt").shape[-1]
         grid = (n, *labels.shape[1:])
+        gated = torch.zeros(grid, dtype=torch.uint8, device=labels.device) if self.confidence_gate else None
         state = FullMapperState(
             guess=torch.zeros(grid, dtype=torch.uint8, device=labels.device),
             confidence=torch.zeros(grid, dtype=torch.uint8, device=labels.device),
             mask_conf=torch.zeros(n, m, m, dtype=torch.bool, device=labels.device),
+            gated=gated,
         )
-        self._publish(guess=state.guess, confidence_levels=state.confidence)
+        self._publish(guess=state.guess, confidence_levels=state.confidence, gated_labels=state.gated)
         return state
 
     def _needs_new_state(self, state: FullMapperState, tensordict_reset: TensorDictBase) -> bool:

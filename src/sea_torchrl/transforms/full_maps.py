@@ -55,6 +55,8 @@ class FullMaps:
             :func:`completed_full_map`.
         confidence_levels: (N, F, F) uint8, M_conf as levels: 0 = never covered, else ``1 + round(254 c)``
             (ConfidenceAwareFullMapper); as floats: :func:`confidence_full_map`.
+        gated_labels: (N, F, F) uint8, the paper's M_proj stitched under ``mask_conf`` (SEA III.D), from a
+            ConfidenceAwareFullMapper with ``confidence_gate``; None without the gate.
     """
 
     resolution: float | None = None
@@ -66,6 +68,12 @@ class FullMaps:
     ground_truth: torch.Tensor | None = None
     guess: torch.Tensor | None = None
     confidence_levels: torch.Tensor | None = None
+    gated_labels: torch.Tensor | None = None
+
+    @property
+    def projected(self) -> torch.Tensor | None:
+        """The M_proj that M_cmplt is built on: ``gated_labels`` with the confidence gate, else ``labels``."""
+        return self.labels if self.gated_labels is None else self.gated_labels
 
 
 _PUBLISHED = EnvKeyed()
@@ -106,7 +114,8 @@ def completed_full_map(maps: FullMaps, envs: torch.Tensor | None = None) -> torc
     """
     if maps.guess is None:
         raise ValueError("no completed map: the env has no ConfidenceAwareFullMapper")
-    return _derive(maps.labels, envs, torch.uint8, lambda c: completed_map(maps.labels[c], maps.guess[c]))
+    projected = maps.projected
+    return _derive(projected, envs, torch.uint8, lambda c: completed_map(projected[c], maps.guess[c]))
 
 
 def confidence_full_map(maps: FullMaps, envs: torch.Tensor | None = None) -> torch.Tensor:

@@ -13,10 +13,15 @@ from sea_torchrl.camera import Camera
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.geometry import world_to_cell
 from sea_torchrl.mapping import (
+    DEFAULT_FUSION,
+    NEAR_RANGE,
     FrameProjection,
     FusedCells,
     HeightBands,
+    ViewEvidence,
     blind_floor_distance,
+    check_fusion,
+    check_near_range,
     crop_at,
     fuse_window,
     mark_near_floor,
@@ -36,6 +41,8 @@ class MapState:
         visited: (N, F, F) bool, cells the agent stood on.
         origin: (N, 2) float32, world ``x, y`` metres of map cell (0, 0)'s corner; a whole number of cells, so
             scene grids (corner at world 0, 0) and the map align cell for cell.
+        evidence: the per-cell evidence of the fusion mode, (N, F, F) uint8 maps
+            (:class:`~sea_torchrl.mapping.evidence.ViewEvidence`); None for ``fusion="last"``.
     """
 
     labels: torch.Tensor
@@ -43,11 +50,12 @@ class MapState:
     explored: torch.Tensor
     visited: torch.Tensor
     origin: torch.Tensor
+    evidence: ViewEvidence | None = None
     #: The last step's fusion of all envs (frame and written cells), for incremental metrics.
     last_update: tuple[FrameProjection, FusedCells] | None = None
 
     @classmethod
-    def empty(cls, n: int, size: int, device: torch.device) -> MapState:
+    def empty(cls, n: int, size: int, device: torch.device, fusion: str = "last") -> MapState:
         grid = (n, size, size)
         return cls(
             labels=torch.zeros(grid, dtype=torch.uint8, device=device),
@@ -55,11 +63,16 @@ class MapState:
             explored=torch.zeros(grid, dtype=torch.bool, device=device),
             visited=torch.zeros(grid, dtype=torch.bool, device=device),
             origin=torch.zeros(n, 2, device=device),
+            evidence=ViewEvidence.empty(fusion, grid, device),
         )
+
+    def grids(self) -> tuple[torch.Tensor, ...]:
+        """The labels, obstacle, explored maps and the evidence maps, the ones a fusion writes."""
+        return (self.labels, self.obstacle, self.explored, *(self.evidence.maps() if self.evidence else ()))
 
     def clear(self, envs: torch.Tensor | None) -> None:
         """Empty the maps of ``envs`` (all when None)."""
-        for grid in (self.labels, self.obstacle, self.explored, self.visited):
+        for grid in (*self.grids(), self.visited):
             if envs is None:
                 grid.zero_()
             else:
@@ -83,13 +96,16 @@ class SemanticMapping(EnvTransform):
       mutated in place, one per base env (:class:`~sea_torchrl.transforms.base.EnvTransform`); a reset
       clears only the envs of ``"_reset"``. The full maps and origins are published on the env's
       :class:`~sea_torchrl.transforms.full_maps.FullMaps` (``labels``, ``obstacle``, ``explored``,
-      ``visited``, ``origin``, ``resolution``).
+      ``visited``, ``origin``, ``resolution``); with a fusion mode other than ``last`` the state also holds
+      its per-cell evidence (:class:`~sea_torchrl.mapping.evidence.ViewEvidence`, 2 or 4 bytes per cell).
 
     The full map is centred on each episode's start (SemExp's convention): ``map_size`` cells of
     ``resolution`` metres (paper: 1280 x 0.0375 m = 48 m). The local crop is ``local_size`` cells
     (paper: 128) around the agent, shifted inward at the full map's border as in SemExp, so
-    ``agent_local_cell`` is the crop centre except near the border. New observations overwrite older labels
-    (:func:`~sea_torchrl.mapping.fusion.fuse_window`).
+    ``agent_local_cell`` is the crop centre except near the border. How a new observation of a cell changes
+    its label is ``fusion`` (:func:`~sea_torchrl.mapping.fusion.fuse_window`): the newest view, the best
+    view, or quality-weighted votes, views ranked by the quality of the observed depth
+    (:mod:`~sea_torchrl.mapping.view_quality`).
 
     Args:
         camera: the camera that made the frames (intrinsics, mount height, range).
@@ -105,6 +121,11 @@ class SemanticMapping(EnvTransform):
             :mod:`sea_torchrl.mapping` (the same maps, crops and ``last_update``, bit for
             bit, several times faster); ``auto`` picks the kernels on a CPU. The projected
             :class:`~sea_torchrl.transforms.exploration_metrics.ExplorationMetrics` of the env follows it.
+        fusion: one of :data:`~sea_torchrl.mapping.evidence.FUSION_MODES`: ``last`` (the newest non-void
+            label wins), ``best_view`` (the label of the best view so far) or ``votes`` (the leader of
+            quality-weighted votes for two classes).
+        near_range: metres, > 0: the view quality's range scale
+            (:func:`~sea_torchrl.mapping.view_quality.view_quality`); unused by ``last``.
 
     Examples:
         >>> from torchrl.envs import TransformedEnv
@@ -127,6 +148,8 @@ class SemanticMapping(EnvTransform):
         bands: HeightBands | None = None,
         near_floor: bool = False,
         backend: str = "auto",
+        fusion: str = DEFAULT_FUSION,
+        near_range: float = NEAR_RANGE,
     ) -> None:
         if (
             not isinstance(map_size, int)
@@ -149,6 +172,9 @@ class SemanticMapping(EnvTransform):
         self.bands = bands if bands is not None else HeightBands(obstacle_high=camera.mount_height)
         self.near_floor = bool(near_floor)
         self.backend = check_backend(backend)
+        self.fusion = check_fusion(fusion)
+        check_near_range(near_range)
+        self.near_range = float(near_range)
 
     # -------------------------------------------------------------------------------------------- helpers
     def agent_cells(self, pose: torch.Tensor, envs: torch.Tensor | slice = slice(None)) -> torch.Tensor:
@@ -168,14 +194,18 @@ class SemanticMapping(EnvTransform):
             s.origin[envs],
             self.bands,
             self.backend,
+            near_range=None if self.fusion == "last" else self.near_range,
         )
         if isinstance(envs, slice):
-            s.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame, self.backend))
+            s.last_update = (frame, fuse_window(s.labels, s.obstacle, s.explored, frame, self.backend,
+                                                s.evidence))
         else:
             # Fusion works on contiguous maps: gather the reset envs' maps, fuse, scatter back.
-            labels, obstacle, explored = s.labels[envs], s.obstacle[envs], s.explored[envs]
-            fuse_window(labels, obstacle, explored, frame, self.backend)
-            s.labels[envs], s.obstacle[envs], s.explored[envs] = labels, obstacle, explored
+            grids = [grid[envs] for grid in s.grids()]
+            evidence = ViewEvidence(*grids[3:]) if s.evidence else None
+            fuse_window(*grids[:3], frame, self.backend, evidence)
+            for full, part in zip(s.grids(), grids, strict=True):
+                full[envs] = part
         if self.near_floor:
             self._mark_near_floor(obs, envs)
         cell = self.agent_cells(pose, envs).clamp(0, self.map_size - 1)
@@ -208,7 +238,7 @@ class SemanticMapping(EnvTransform):
     # ---------------------------------------------------------------------------------------------- hooks
     def _allocate(self, tensordict_reset: TensorDictBase) -> MapState:
         device = tensordict_reset.device or tensordict_reset.get("pose").device
-        state = MapState.empty(tensordict_reset.batch_size[0], self.map_size, device)
+        state = MapState.empty(tensordict_reset.batch_size[0], self.map_size, device, self.fusion)
         self._publish(resolution=self.resolution, origin=state.origin, labels=state.labels,
                       obstacle=state.obstacle, explored=state.explored, visited=state.visited)
         return state
