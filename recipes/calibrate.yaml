@@ -3,13 +3,6 @@ defaults:
   - calibrate_schema
   - env: indoor
   - _self_
-  # runs in the current folder: no log file or .hydra folder left behind
-  - override hydra/job_logging: disabled
 
 env:
   split: val
-
-hydra:
-  output_subdir: null
-  run:
-    dir: .

@@ -3,10 +3,3 @@
 defaults:
   - compare_schema
   - _self_
-  # runs in the current folder: no log file or .hydra folder left behind (its outputs go to out_dir)
-  - override hydra/job_logging: disabled
-
-hydra:
-  output_subdir: null
-  run:
-    dir: .

@@ -2,6 +2,7 @@ import pytest
 from hydra import compose, initialize_config_module
 
 from sea_torchrl.config import EnvConfig, RunConfig, to_config
+from sea_torchrl.config_errors import ConfigError
 
 
 def _compose(*overrides, name="config"):
@@ -16,22 +17,24 @@ def test_default_recipe_composes_to_checked_objects():
 
 
 @pytest.mark.parametrize(
-    ("override", "where", "what"),
+    ("override", "line"),
     [
-        ("env.num_envs=0", "'env'", "num_envs"),
-        ("env.split=holdout", "'env'", "split"),
-        ("device=tpu", "'root'", "device"),
-        ("env.camera.hfov_deg=200", "'env.camera'", "hfov_deg"),
-        ("env.turn_angle_deg=0", "'env'", "turn_angle_deg"),
-        ("backend=numba", "'root'", "backend"),
-        ("completion.checkpoint=nets.ckpt", "'completion'", "checkpoint"),
+        ("env.num_envs=0", "env.num_envs: got 0; allowed: an int >= 1"),
+        ("env.split=holdout", "env.split: got 'holdout'; allowed: one of ('train', 'val', 'test')"),
+        ("device=tpu", "device: got 'tpu'; allowed: 'cpu' or 'cuda[:K]'"),
+        ("env.camera.hfov_deg=200", "env.camera.hfov_deg: got 200.0; allowed: in (0, 180) degrees"),
+        ("env.turn_angle_deg=0", "env.turn_angle_deg: got 0.0; allowed: in (0, 180)"),
+        ("backend=numba", "backend: got 'numba'; allowed: one of ('auto', 'torch', 'kernel')"),
+        (
+            "completion.checkpoint=nets.ckpt",
+            "completion.checkpoint: got 'nets.ckpt'; allowed: '' (the shipped default) or a path ending in .pt",
+        ),
     ],
 )
-def test_bad_values_name_the_key_and_the_value(override, where, what):
-    with pytest.raises(ValueError) as err:
+def test_bad_values_name_the_key_and_the_value(override, line):
+    with pytest.raises(ConfigError) as err:
         to_config(_compose(override))
-    message = str(err.value)
-    assert where in message and what in message and override.split("=")[1] in message
+    assert str(err.value) == line and err.value.key == override.split("=")[0]
 
 
 def test_the_cpu_kernels_are_refused_on_cuda_before_work():

@@ -7,6 +7,7 @@ import cv2
 import pytest
 
 from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
+from sea_torchrl.viz import WHATS
 
 
 def _run(module, *overrides, cwd):
@@ -30,9 +31,12 @@ def test_viz_episode_writes_a_video_and_a_map(tmp_path):
 
 
 def test_bad_override_is_refused_before_work(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "sea_torchrl.viz", "what=movie", "hydra.run.dir=."],
+    out = subprocess.run([sys.executable, "-m", "sea_torchrl.viz", "what=movie"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert out.returncode != 0 and "what must be one of" in out.stderr
+    errors = [line for line in out.stderr.splitlines() if line.startswith("error: ")]
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr[-2000:]
+    assert errors == ["error: what: got 'movie'; allowed: one of " + str(WHATS)]
+    assert list(tmp_path.iterdir()) == []  # nothing written: no outputs/<date>/<time>/, no .hydra, no log
 
 
 def test_bench_sim_suite_prints_ratios():

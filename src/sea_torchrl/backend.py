@@ -69,6 +69,9 @@ def use_kernel(backend: str, device: torch.device) -> bool:
             raise RuntimeError(_FORK_MESSAGE + "; use spawn, or backend 'auto' or 'torch'")
         _warn_forked()
         return False
+    from sea_torchrl.kernel_compile import announce_compiles  # noqa: PLC0415 - it imports numba
+
+    announce_compiles()  # a compile (not a load from numba's cache) says so, once
     return True
 
 

@@ -8,20 +8,26 @@ a scikit-fmm loop, cold and warm; the controller inside nearest-frontier episode
 step, and the whole low-level pipeline's env-steps/s), ``completion`` (completion + confidence nets per
 goal period for each preset, and the pipeline with completion on vs off), ``train`` (SAC: collection
 decisions/s with completion on and off, learner updates/s against a full-resolution encoder, bytes per
-stored transition, and the split of a training iteration).
+stored transition, and the split of a training iteration). Every table of ``sim`` and ``mapping`` is at
+the batch sizes asked for (``sizes=[16]``), or at its own when none are.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import hydra
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
 
-from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.cli import command
+from sea_torchrl.config import RunConfig, check
 
 SUITES = ("sim", "render", "mapping", "planner", "completion", "train")
+#: The batch sizes of each table of suite=sim and suite=mapping when ``sizes`` is not given.
+DEFAULT_SIZES: dict[str, tuple[int, ...]] = {
+    "sim": (1, 16, 64, 256),
+    "sim stages": (64,),
+    "mapping": (16, 64),
+}
 
 
 @dataclass
@@ -29,7 +35,9 @@ class BenchConfig(RunConfig):
     """``python -m sea_torchrl.bench``: which suite and how long."""
 
     suite: str = "sim"  # one of SUITES
-    sizes: list[int] = field(default_factory=lambda: [1, 16, 64, 256])  # batch sizes N to sweep (suite=sim)
+    # batch sizes N of every table of suite=sim and suite=mapping; [] = each table's own (DEFAULT_SIZES: sim
+    # 1, 16, 64, 256 and its stage table 64; mapping 16, 64)
+    sizes: list[int] = field(default_factory=list)
     planner_sizes: list[int] = field(default_factory=lambda: [16, 64])  # N per row (suite=planner)
     periods: int = 4  # goal periods per timed row (suite=planner, completion)
     steps: int = 60  # timed steps per configuration (suite=sim)
@@ -47,13 +55,19 @@ class BenchConfig(RunConfig):
 ConfigStore.instance().store(name="bench_schema", node=BenchConfig)
 
 
+def sizes_of(cfg: BenchConfig, table: str) -> tuple[int, ...]:
+    """The batch sizes of a table: those asked for (``sizes=[...]``), else the table's own."""
+    return tuple(cfg.sizes) or DEFAULT_SIZES[table]
+
+
 def run(cfg: BenchConfig) -> str:
     """The suite's markdown report."""
     if cfg.suite == "sim":
         from sea_torchrl.benchmarks import sim, sim_stages
 
-        stages = "\n\n" + sim_stages.run(cfg, sizes=(64,)) if cfg.device == "cpu" else ""
-        return sim.run(cfg, sizes=tuple(cfg.sizes), steps=cfg.steps) + stages
+        cpu = cfg.device == "cpu"
+        stages = "\n\n" + sim_stages.run(cfg, sizes=sizes_of(cfg, "sim stages")) if cpu else ""
+        return sim.run(cfg, sizes=sizes_of(cfg, "sim"), steps=cfg.steps) + stages
     if cfg.suite == "render":
         from sea_torchrl.benchmarks import render
 
@@ -61,8 +75,10 @@ def run(cfg: BenchConfig) -> str:
     if cfg.suite == "mapping":
         from sea_torchrl.benchmarks import mapping_core, mapping_kernels, sim
 
-        kernels = "\n\n" + mapping_kernels.run(cfg) if cfg.device == "cpu" else ""
-        return mapping_core.run(cfg.device) + kernels + "\n\n" + sim.run_mapping(cfg, steps=cfg.steps)
+        sizes = sizes_of(cfg, "mapping")
+        kernels = "\n\n" + mapping_kernels.run(cfg, sizes=sizes) if cfg.device == "cpu" else ""
+        core = mapping_core.run(cfg.device, sizes=sizes)
+        return core + kernels + "\n\n" + sim.run_mapping(cfg, sizes=sizes, steps=cfg.steps)
     if cfg.suite == "completion":
         from sea_torchrl.benchmarks import completion
 
@@ -77,9 +93,9 @@ def run(cfg: BenchConfig) -> str:
     return fmm.run(cfg.device, backend=cfg.backend) + "\n\n" + episodes
 
 
-@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="bench", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    print(run(to_config(cfg)))
+@command("bench")
+def main(cfg: BenchConfig) -> None:
+    print(run(cfg))
 
 
 if __name__ == "__main__":

@@ -11,13 +11,12 @@ from __future__ import annotations
 import collections
 from dataclasses import dataclass
 
-import hydra
 import torch
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
 
 from sea_torchrl.categories import CLASS_NAMES
-from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.cli import command
+from sea_torchrl.config import RunConfig, check
 from sea_torchrl.sim.segmentation import SegmentationNoise
 
 
@@ -81,9 +80,9 @@ def run(cfg: CalibrateConfig) -> str:
     return "\n".join(rows)
 
 
-@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="calibrate", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    print(run(to_config(cfg)))
+@command("calibrate")
+def main(cfg: CalibrateConfig) -> None:
+    print(run(cfg))
 
 
 if __name__ == "__main__":

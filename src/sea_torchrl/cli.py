@@ -144,7 +144,8 @@ def run_command(
             _handle(err, debug)
             raise
 
-    quiet = [f"{k}={v}" for k, v in QUIET_HYDRA.items() if not any(o.split("=")[0] == k for o in overrides)]
+    settings = {**QUIET_HYDRA, "hydra.job.name": config_name}  # a log asked for is <entry>.log
+    quiet = [f"{k}={v}" for k, v in settings.items() if not any(o.split("=")[0] == k for o in overrides)]
     app = hydra.main(config_path=f"pkg://{CONFIG_MODULE}", config_name=config_name, version_base="1.3")(task)
     saved_argv, saved_full = sys.argv, os.environ.get("HYDRA_FULL_ERROR")
     sys.argv = [saved_argv[0] if saved_argv else config_name, *flags, *overrides, *quiet]

@@ -24,12 +24,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import hydra
 import numpy as np
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
 
-from sea_torchrl.config import check, to_config
+from sea_torchrl.cli import command
+from sea_torchrl.config import check
 from sea_torchrl.paired_stats import (
     bootstrap_means,
     bootstrap_p,
@@ -307,9 +306,9 @@ def run(cfg: CompareConfig) -> str:
     return table
 
 
-@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="compare", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    print(run(to_config(cfg)))
+@command("compare")
+def main(cfg: CompareConfig) -> None:
+    print(run(cfg))
 
 
 if __name__ == "__main__":

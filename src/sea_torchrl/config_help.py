@@ -43,6 +43,7 @@ from sea_torchrl.config_errors import parse_rule
 ENTRY_POINTS: dict[str, str] = {
     "train": "sea_torchrl.train",
     "evaluate": "sea_torchrl.evaluate",
+    "compare": "sea_torchrl.compare",
     "bench": "sea_torchrl.bench",
     "viz": "sea_torchrl.viz",
     "calibrate": "sea_torchrl.calibrate",
@@ -205,8 +206,12 @@ def config_nodes(cfg: DictConfig, path: str = "", probe: DictConfig | None = Non
     """
     cls = OmegaConf.get_type(cfg)
     probe = cfg if probe is None else probe
-    instance = OmegaConf.to_object(probe)
-    docs, allowed = field_docs(cls), allowed_values(instance)
+    docs = field_docs(cls)
+    try:
+        allowed = allowed_values(OmegaConf.to_object(probe))
+    except ValueError as err:  # the defaults do not pass (compare's baseline is required): what they say
+        rule = parse_rule(str(err))
+        allowed = {s.rsplit(".", 1)[-1]: rule.allowed for s in rule.subjects} if rule else {}
     types = {f.name: str(f.type) for f in fields(cls)}
     keys, children = [], []
     for name in cfg:
@@ -221,18 +226,18 @@ def config_nodes(cfg: DictConfig, path: str = "", probe: DictConfig | None = Non
     return [NodeDoc(path, cls, summary, keys), *children]
 
 
-def _plain(text: str) -> str:
+def plain_text(text: str) -> str:
     """reST and markdown backticks off, for a terminal."""
     return re.sub(r"`+([^`]*)`+", r"\1", re.sub(r":\w+:`~?([^`]*)`", r"\1", text))
 
 
 def node_text(node: NodeDoc) -> list[str]:
     """A node's keys as ``--help`` prints them: ``key = default  (type; allowed: ...)`` and the doc."""
-    out = [f"{node.path or 'top level'} ({node.cls.__name__}): {_plain(node.summary)}"]
+    out = [f"{node.path or 'top level'} ({node.cls.__name__}): {plain_text(node.summary)}"]
     for k in node.keys:
         allowed = f"; allowed: {k.allowed}" if k.allowed else ""
         out.append(f"  {k.key} = {k.default}  ({k.type}{allowed})")
-        out.extend(textwrap.wrap(_plain(k.doc), 104, initial_indent=" " * 6, subsequent_indent=" " * 6))
+        out.extend(textwrap.wrap(plain_text(k.doc), 104, initial_indent=" " * 6, subsequent_indent=" " * 6))
     return out
 
 
@@ -281,7 +286,7 @@ def help_text(config_name: str, module: str, overrides: list[str]) -> str:
     doc = (sys.modules[module].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
     groups = group_options(config_name)
     lines = [
-        _plain(doc),
+        plain_text(doc),
         "",
         f"usage: python -m {module} [key=value ...] [--debug] [--help]",
         "Overrides are hydra's: key=value, lists as key=[1,2], strings with spaces quoted. A bad value or",

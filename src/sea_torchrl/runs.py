@@ -36,6 +36,7 @@ from typing import Any
 import torch
 
 from sea_torchrl.atomic import atomic_write
+from sea_torchrl.torch_files import read_torch_file
 
 #: The resumable training state inside a run folder.
 STATE_FILE = "state.pt"
@@ -143,15 +144,9 @@ def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
             the keys that differ).
     """
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        if "weights_only" in reason or "Weights only" in reason:
-            reason = "it holds objects other than tensors and plain values"
-        raise ValueError(
-            f"{path} is not a readable training state ({type(err).__name__}: {reason}); "
-            "delete it to start the run over"
-        ) from None
+        payload = read_torch_file(path, "training state")
+    except ValueError as err:
+        raise ValueError(f"{err}; delete it to start the run over") from None
     if not isinstance(payload, dict) or "fingerprint" not in payload:
         raise ValueError(f"{path} is not a training state of this package (no config fingerprint)")
     if payload["fingerprint"] != fingerprint:

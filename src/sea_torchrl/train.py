@@ -16,8 +16,8 @@ to the function that runs it, ``run(cfg, recipe, out_dir) -> dict``. Adding a re
 dataclass with ``name: str = "sac"``, one ``RECIPES`` entry and ``recipes/recipe/sac.yaml``; nothing else
 changes. ``recipe`` has no default: ``python -m sea_torchrl.train`` alone lists the recipes.
 
-The run prints the full composed config, checks it (a bad value fails before any work, naming its key), and
-saves it as ``config.yaml`` in the run folder ``out_dir`` (default ``outputs/train/<recipe>``), where the
+The run checks the composed config (a bad value fails before any work, in one line naming its key), prints it
+and saves it as ``config.yaml`` in the run folder ``out_dir`` (default ``outputs/train/<recipe>``), where the
 recipe writes its outputs. Rerunning with the same ``out_dir`` resumes an interrupted run.
 
 Recipes:
@@ -43,13 +43,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from sea_torchrl.atomic import atomic_write
+from sea_torchrl.cli import command
 from sea_torchrl.completion import trainer as completion_trainer
-from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.config import RunConfig, check
 from sea_torchrl.sac import run as sac_run
 from sea_torchrl.sac.recipe import SACRecipe
 
@@ -116,13 +116,10 @@ def run(cfg: TrainConfig) -> dict:
     return RECIPES[cfg.recipe.name].run(cfg, cfg.recipe, out_dir)
 
 
-@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="train", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    print(OmegaConf.to_yaml(cfg))
-    checked = to_config(cfg)  # every value checked before any work
-    result = run(checked)
-    print(f"outputs in {resolve_out_dir(checked)}:")
-    print(json_summary(result))
+@command("train", out_dir=resolve_out_dir)
+def main(cfg: TrainConfig) -> None:
+    print(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+    print(json_summary(run(cfg)))
 
 
 def json_summary(result: dict) -> str:

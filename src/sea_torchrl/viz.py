@@ -18,13 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
-import hydra
 import numpy as np
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
 
 from sea_torchrl.categories import CLASS_NAMES, PALETTE, VOID, colorize
-from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.cli import command
+from sea_torchrl.config import RunConfig, check
 from sea_torchrl.planning.bounce import BouncePolicy
 from sea_torchrl.sim.scene import Scene
 
@@ -351,10 +350,9 @@ def run(cfg: VizConfig) -> list[Path]:
     return files
 
 
-@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="viz", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    for path in run(to_config(cfg)):
-        print(f"wrote {path}")
+@command("viz")
+def main(cfg: VizConfig) -> None:
+    run(cfg)  # the command lists the files written
 
 
 if __name__ == "__main__":

@@ -45,6 +45,7 @@ from torch import nn
 from sea_torchrl.atomic import atomic_write
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet, FCNSpec, count_parameters
+from sea_torchrl.torch_files import read_torch_file
 
 #: Format tag of a completion checkpoint's payload.
 FORMAT = "sea_torchrl.completion"
@@ -148,13 +149,7 @@ def load_completion_checkpoint(
             else ""
         )
         raise FileNotFoundError(f"no completion checkpoint at {path}{how}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
-        raise ValueError(
-            f"{path} is not a readable completion checkpoint (expected a torch.save file written by "
-            f"save_completion_checkpoint): {type(err).__name__}: {err}"
-        ) from None
+    payload = read_torch_file(path, "completion checkpoint (a .pt file of save_completion_checkpoint)")
     found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
     if found != FORMAT:
         raise ValueError(f"{path} is not a completion checkpoint: format is {found!r}, expected {FORMAT!r}")

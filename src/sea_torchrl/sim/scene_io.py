@@ -105,11 +105,20 @@ def save_scene(scene: Scene, path: str | Path) -> Path:
 
 
 def _load_npz(path: Path) -> Scene:
+    if not path.is_file():
+        raise ValueError(f"{path}: not a readable .npz scene archive (no such file)")
+    if not zipfile.is_zipfile(path):  # np.load would read it as a pickle and blame that
+        raise ValueError(
+            f"{path}: not a readable .npz scene archive (not a zip archive, or a truncated one; expected a "
+            "file written by save_scene)"
+        )
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
-        raise ValueError(f"{path}: not a readable .npz scene archive ({err})") from err
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        reason = "an array holds pickled objects" if "pickle" in first else f"corrupt: {first}"
+        raise ValueError(f"{path}: not a readable .npz scene archive ({reason})") from None
     missing = [k for k in _KEYS if k not in data]
     if missing:
         raise ValueError(f"{path}: scene archive lacks {missing}")

@@ -1,0 +1,57 @@
+"""Reading the package's torch files (checkpoints, training states, policies): plain data, one-line refusals.
+
+Every ``.pt`` file the package writes holds only tensors and plain values, so :func:`read_torch_file` loads
+it with ``torch.load(..., weights_only=True)``, which runs no code from the file. When that fails, torch's
+own message runs over many lines and advises loading with ``weights_only=False`` (running whatever the file
+holds); :func:`read_torch_file` says instead, in one line, which file it is, what was expected and what is
+wrong with it.
+
+Examples:
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> path = Path(tempfile.mkdtemp()) / "state.pt"
+    >>> _ = path.write_bytes(b"not a checkpoint")
+    >>> read_torch_file(path, "training state")
+    Traceback (most recent call last):
+    ...
+    ValueError: .../state.pt is not a readable training state: not a torch.save file
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import torch
+
+
+def unreadable_reason(err: BaseException) -> str:
+    """What a failed ``torch.load(..., weights_only=True)`` says about the file, in a few words (never
+    torch's advice to load it unsafely)."""
+    text = str(err)
+    if isinstance(err, EOFError) or "failed finding central directory" in text or "zip archive" in text:
+        return "truncated or corrupt (not a whole torch.save archive)"
+    if m := re.search(r"Unsupported global: GLOBAL ([\w.]+)", text):
+        return f"it holds a Python object ({m[1]}), not only tensors and plain values"
+    if "Weights only load failed" in text:
+        return "not a torch.save file"
+    first = text.splitlines()[0] if text else ""
+    return first if first and "weights_only" not in first else type(err).__name__
+
+
+def read_torch_file(path: str | Path, what: str) -> Any:
+    """``torch.load(path, map_location="cpu", weights_only=True)``, refusing a bad file in one line.
+
+    Args:
+        path: the file (it exists: callers say how to make a missing one).
+        what: what it should be, for the message (``"completion checkpoint (a .pt file written by
+            save_completion_checkpoint)"``).
+
+    Raises:
+        ValueError: ``<path> is not a readable <what>: <what is wrong with it>``.
+    """
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
+        raise ValueError(f"{path} is not a readable {what}: {unreadable_reason(err)}") from None
