@@ -57,6 +57,8 @@ class EnvConfig:
     mt_kernel: bool = False
     camera: Camera = field(default_factory=Camera)
     house: HouseSpec = field(default_factory=HouseSpec)
+    # Segmentation and depth noise: model=viewpoint (errors rise with range and obliquity, keyed by episode
+    # seed and step) or model=uniform (the earlier results' model); knobs and units in docs/rendering.md.
     noise: SegmentationNoise = field(default_factory=SegmentationNoise)
 
     def __post_init__(self) -> None:

@@ -139,17 +139,20 @@ def wrong_classes(semantic: torch.Tensor, keys: torch.Tensor, blob: int, lookali
     n, h, w = semantic.shape
     dev = semantic.device
     rows, cols = (blob_weights(size, blob) for size in (h, w))
-    nodes = torch.arange(rows.nodes * cols.nodes, device=dev)
-    words = counter_hash(counter_hash(keys, STREAM_CLASS)[:, None], nodes)  # (n, nodes)
-    nearest = torch.tensor(rows.nearest[:, None] * cols.nodes + cols.nearest, device=dev)
-    word = words[:, nearest.view(-1)].view(n, h, w)
-    label = semantic.long()
-    table, count = SIMILAR_TABLE.to(dev), SIMILAR_COUNT.to(dev)[label]
-    pick = word & 0xFFFF
+    nodes = rows.nodes * cols.nodes
+    class_keys = counter_hash(keys, STREAM_CLASS)[:, None, None]
+    words = counter_hash(class_keys, torch.arange(nodes, device=dev)[:, None])  # (n, nodes, 1)
+    # Each node's wrong class for each true class (n, nodes, 41), then one lookup per pixel.
+    label = torch.arange(NUM_CLASSES, device=dev)
+    table, count = SIMILAR_TABLE.to(dev), SIMILAR_COUNT.to(dev)
+    pick = words & 0xFFFF
     lookalike = table.view(-1)[label * table.shape[1] + ((pick * count) >> 16)]
     other = (label + ((pick * (NUM_CLASSES - 2)) >> 16)) % (NUM_CLASSES - 1) + 1
-    look = (((word >> LOOKALIKE_SHIFT) & 0xFFFFFF) < lookalike_max) & (count > 0)
-    return torch.where(look, lookalike, other).to(torch.uint8)
+    look = (((words >> LOOKALIKE_SHIFT) & 0xFFFFFF) < lookalike_max) & (count > 0)
+    per_node = torch.where(look, lookalike, other).to(torch.uint8).view(-1)
+    nearest = torch.tensor(rows.nearest[:, None] * cols.nodes + cols.nearest, device=dev)  # (h, w)
+    frame = torch.arange(n, device=dev)[:, None, None] * nodes
+    return per_node[(nearest + frame) * NUM_CLASSES + semantic.long()]
 
 
 def bleed_labels(

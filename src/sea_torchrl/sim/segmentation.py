@@ -77,7 +77,7 @@ _MISREAD = ("misread_near", "misread_far", "misread_grazing")
 _UNBOUNDED = ("depth_noise_far", "depth_noise_std")  # relative standard deviations, >= 0
 
 
-@dataclass(frozen=True)
+@dataclass
 class SegmentationNoise:
     """How far observations stray from the renderer's exact depth and labels (a structured-config node).
 
@@ -131,6 +131,7 @@ class SegmentationNoise:
         ValueError: SegmentationNoise.flip_prob must be a number in [0, 1]; got 1.5
     """
 
+    # Not frozen: hydra uses this dataclass as a structured-config node, and frozen nodes refuse overrides.
     model: str = "viewpoint"
     misread_near: float = 0.15
     misread_far: float = 0.65
