@@ -11,6 +11,8 @@ and writes the misread labels and the noisy depth; then it bleeds the frame (the
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from typing import NamedTuple
 
 import numba
@@ -101,12 +103,12 @@ def viewpoint_noise_kernel(
     if not (knobs.misread or use_bleed or knobs.missing_max > 0 or use_depth):
         return depth, semantic
     rows, cols = blob_weights(h, knobs.blob), blob_weights(w, knobs.blob)
-    slope_col, slope_row = (s.numpy() for s in pixel_ray_slopes(camera))
+    slope_col, slope_row, ray = _camera_tables(dataclasses.astuple(camera))
     depth_out = torch.empty_like(depth) if use_depth else depth
     labels_out = torch.empty_like(semantic)
     arrays = _ViewArrays(
         depth[:, 0].contiguous().numpy(), semantic.contiguous().numpy(), keys.numpy().view(np.uint64),
-        slope_col, slope_row, ray_lengths(camera).numpy(), cols.first, cols.before, cols.after, cols.nearest,
+        slope_col, slope_row, ray, cols.first, cols.before, cols.after, cols.nearest,
         rows.first, rows.before, rows.after, rows.nearest, NORMAL_QUANTILES, _SIMILAR, _SIMILAR_COUNT,
         depth_out[:, 0].numpy(), labels_out.numpy(),
     )
@@ -120,6 +122,15 @@ def viewpoint_noise_kernel(
     kernel_threads()
     _noisy_frames(arrays, scalars)
     return depth_out, labels_out
+
+
+@functools.lru_cache(maxsize=16)
+def _camera_tables(camera_fields: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera's column and row ray slopes (w,), (h,) and ray lengths (h, w), float32, as torch computes
+    them for ``view_geometry``, once per camera."""
+    camera = Camera(*camera_fields)
+    slope_col, slope_row = pixel_ray_slopes(camera)
+    return slope_col.numpy(), slope_row.numpy(), ray_lengths(camera).numpy()
 
 
 @numba.njit(cache=True, inline="always")
