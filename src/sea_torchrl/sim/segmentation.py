@@ -203,7 +203,8 @@ class SegmentationNoise:
             misread=misread, z_near=f32(z_near), slope_range=f32((z_far - z_near) / (FAR_M - NEAR_M)),
             slope_oblique=f32(z_grazing - z_near), blob=self.blob_size,
             lookalike_max=round(self.lookalike_prob * UNIT_24),
-            bleed_threshold=round(self.boundary_prob * 256), missing_max=round(self.missing_prob * UNIT_24), depth_scale=f32(self.depth_noise_far / FAR_M),
+            bleed_threshold=round(self.boundary_prob * 256),
+            missing_max=round(self.missing_prob * UNIT_24), depth_scale=f32(self.depth_noise_far / FAR_M),
             max_depth=math.inf if max_depth is None else float(max_depth),
         )
 
