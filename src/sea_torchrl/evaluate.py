@@ -1,28 +1,39 @@
-"""``python -m sea_torchrl.evaluate policy=<name> split=val episodes=<k>``: fixed, seeded episodes of a split.
+"""``python -m sea_torchrl.evaluate policy=<name> split=val episodes=<k>``: a policy on fixed episodes.
 
-Every policy sees the same houses and starts: houses ``0..episodes-1`` of the split, walked in a fixed order
-(``scene_order="cycle"``), starts drawn from the env's seed. Each episode runs ``env.max_steps`` low-level
+It walks episodes ``0..k-1`` of the split's episode file (:mod:`sea_torchrl.episodes`: house, start pose and
+episode seed of each), resetting each batch of envs to its episodes, so that an episode's result does not
+depend on ``env.num_envs``, on the batch order or on the policy. Each episode runs ``env.max_steps`` low-level
 steps (500: 20 goal periods of 25) through :func:`~sea_torchrl.envs.make_env`; the policy picks a goal per
 period. It prints and writes (``out_dir``) a table of CovP and ASCP after the episode, mean and 95 %
 confidence interval (normal approximation, ``1.96 * std / sqrt(k)``), and the mean curve every period, as
-JSON and markdown; with ``completion.enabled=true`` also CovC and ASCC of the completed map M_cmplt.
+JSON (every episode's final value, by episode id: what ``compare`` pairs) and markdown, and the curves with
+their intervals as a PNG; with ``completion.enabled=true`` also CovC and ASCC of the completed map M_cmplt.
 ``video=true`` writes, per batch, an MP4 of env 0 with one frame per goal period.
+
+``seeds=[0,1,2] checkpoint=DIR/seed{seed}/policy.pt`` (``policy=sac``) evaluates one checkpoint per training
+seed, one JSON each. ``split=test`` needs ``final=true`` and logs the run in ``out_dir/test_ledger.txt``.
+docs/evaluate.md has the JSON keys.
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 import math
-from dataclasses import asdict, dataclass, replace
+import subprocess
+from dataclasses import asdict, dataclass, field, replace
+from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
-import hydra
 import torch
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
 from tqdm import tqdm
 
-from sea_torchrl.config import RunConfig, check, to_config
+from sea_torchrl.cli import command
+from sea_torchrl.config import RunConfig, check
+from sea_torchrl.curves_plot import plot_curves
+from sea_torchrl.episodes import SPLIT_SIZES, Episode, EpisodeFile, load_episode_file, reset_tensordict
+from sea_torchrl.runs import fingerprint, write_json, write_text
 
 POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "sac")
 METRICS = ("covp", "ascp")
@@ -30,6 +41,10 @@ METRICS = ("covp", "ascp")
 COMPLETED_METRICS = ("covc", "ascc")
 #: Table headers of the metrics.
 NAMES = {"covp": "CovP", "ascp": "ASCP", "covc": "CovC", "ascc": "ASCC"}
+#: The placeholder of ``checkpoint`` that ``seeds`` fills.
+SEED_PLACEHOLDER = "{seed}"
+#: The file in ``out_dir`` that lists every run on the test split.
+TEST_LEDGER = "test_ledger.txt"
 
 
 def metrics_of(cfg: RunConfig) -> tuple[str, ...]:
@@ -39,18 +54,24 @@ def metrics_of(cfg: RunConfig) -> tuple[str, ...]:
 
 @dataclass
 class EvaluateConfig(RunConfig):
-    """``python -m sea_torchrl.evaluate``: which policy, which houses, where results go."""
+    """``python -m sea_torchrl.evaluate``: which policy, which episodes, where results go."""
 
     policy: str = "nearest_frontier"  # one of POLICIES
-    split: str = "val"  # houses of this split (overrides env.split)
-    episodes: int = 20  # houses 0..episodes-1 of the split, one episode each
+    split: str = "val"  # the split whose episode file is walked (overrides env.split)
+    episodes: int = 20  # episodes 0..episodes-1 of the split's episode file
+    episode_file: str = ""  # "" = the shipped file of split; else one `python -m sea_torchrl.episodes` wrote
+    final: bool = False  # split=test needs final=true: test is for final tables, each run logged in out_dir
     out_dir: str = "outputs/evaluate"  # JSON, markdown (and videos) go here
     video: bool = False  # write one MP4 per batch (env 0, a frame per goal period)
-    checkpoint: str = ""  # policy=sac: the policy.pt a recipe=sac run wrote (its actor, deterministic)
+    # policy=sac: the policy.pt a recipe=sac run wrote (its actor, deterministic); with seeds, a path holding
+    # {seed} (e.g. runs/seed{seed}/policy.pt)
+    checkpoint: str = ""
+    seeds: list[int] = field(default_factory=list)  # training seeds: one run per seed; [] = one run
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check(self.policy in POLICIES, f"policy must be one of {POLICIES}; got {self.policy!r}")
+        check(self.split in SPLIT_SIZES, f"split must be one of {tuple(SPLIT_SIZES)}; got {self.split!r}")
         check(self.episodes >= 1, f"episodes must be >= 1; got {self.episodes}")
         check(
             self.policy != "confidence_frontier" or self.completion.enabled,
@@ -62,13 +83,31 @@ class EvaluateConfig(RunConfig):
             f"checkpoint goes with policy=sac (checkpoint=<out_dir>/policy.pt), and only with it; got "
             f"policy={self.policy!r}, checkpoint={self.checkpoint!r}",
         )
+        check(
+            bool(self.seeds) == (SEED_PLACEHOLDER in self.checkpoint),
+            f"seeds=[...] goes with a checkpoint holding {SEED_PLACEHOLDER} (checkpoint=DIR/seed{{seed}}/"
+            f"policy.pt policy=sac), and only with it; got seeds={list(self.seeds)}, "
+            f"checkpoint={self.checkpoint!r}",
+        )
+        check(
+            all(isinstance(s, int) and s >= 0 for s in self.seeds)
+            and len(set(self.seeds)) == len(self.seeds),
+            f"seeds must be distinct ints >= 0; got {list(self.seeds)}",
+        )
+        check(
+            self.final == (self.split == "test"),
+            "split=test is kept for final tables: it needs final=true (the run is logged in "
+            f"out_dir/{TEST_LEDGER}), and final=true goes with split=test only; got split={self.split}, "
+            f"final={str(self.final).lower()}",
+        )
 
 
 ConfigStore.instance().store(name="evaluate_schema", node=EvaluateConfig)
 
 
 def make_policy(cfg: EvaluateConfig, resolution: float):
-    """The explorer module that writes ``goal`` for ``cfg.policy``."""
+    """The explorer module that writes ``goal`` for ``cfg.policy`` (its random goals seeded by ``cfg.seed``
+    and each episode's seed)."""
     from sea_torchrl.planning.frontier import ConfidenceFrontier, NearestFrontier, RandomGoal, UtilityFrontier
 
     agent = cfg.env.house.agent_radius
@@ -101,25 +140,50 @@ def load_sac_policy(cfg: EvaluateConfig):
     return policy
 
 
-def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:
+def episode_list(cfg: EvaluateConfig) -> tuple[EpisodeFile, tuple[Episode, ...]]:
+    """The episode file of ``cfg.split`` (or ``cfg.episode_file``) and its first ``cfg.episodes`` episodes.
+
+    Raises:
+        ValueError: one line: the file is missing or bad (:func:`~sea_torchrl.episodes.load_episode_file`),
+            holds fewer episodes, or was drawn in other houses than ``env.house``.
+    """
+    file = load_episode_file(cfg.split, cfg.episode_file)
+    check(
+        cfg.episodes <= len(file.episodes),
+        f"episodes must be <= {len(file.episodes)} (the episodes of {file.name}); got {cfg.episodes}",
+    )
+    check(
+        file.house_key == cfg.env.house.key,
+        f"{file.name}'s starts were drawn in houses of another env.house (key {file.house_key}, this run's "
+        f"{cfg.env.house.key}): write a file for these houses with python -m sea_torchrl.episodes "
+        f"split={cfg.split} out=PATH and pass episode_file=PATH",
+    )
+    return file, file.episodes[: cfg.episodes]
+
+
+def run_episodes(cfg: EvaluateConfig, policy=None) -> dict[str, torch.Tensor]:
     """Per-episode curves ``{metric: (episodes, periods) float32 m^2}`` after each goal period (the metrics of
-    :func:`metrics_of`), and ``"start"``: (episodes, 3) the start poses (the same for every policy)."""
+    :func:`metrics_of`), and ``"start"``: (episodes, 3) the start poses, for :func:`episode_list`'s episodes
+    in order; ``policy`` (None: :func:`make_policy`'s) writes ``goal``."""
     from sea_torchrl.envs import make_env
     from sea_torchrl.viz import period_frame, write_video
 
-    batch = min(cfg.env.num_envs, cfg.episodes)
-    env_cfg = replace(cfg.env, split=cfg.split, num_scenes=cfg.episodes, scene_order="cycle")
+    _, episodes = episode_list(cfg)
+    batch = min(cfg.env.num_envs, len(episodes))
+    env_cfg = replace(cfg.env, split=cfg.split, num_scenes=max(e.scene for e in episodes) + 1)
     env = make_env(replace(cfg, env=env_cfg), num_envs=batch)
-    policy = make_policy(cfg, env.base_env.scenes.resolution)
+    policy = make_policy(cfg, env.base_env.scenes.resolution) if policy is None else policy
     periods = math.ceil(cfg.env.max_steps / cfg.planner.goal_period)
     metrics = metrics_of(cfg)
     curves = {m: [] for m in (*metrics, "start")}
     progress = tqdm(
-        total=math.ceil(cfg.episodes / batch) * periods, desc=f"evaluate {cfg.policy}", unit="period"
+        total=math.ceil(len(episodes) / batch) * periods, desc=f"evaluate {cfg.policy}", unit="period"
     )
-    for first in range(0, cfg.episodes, batch):
-        td = env.reset()
-        keep = min(batch, cfg.episodes - first)
+    for first in range(0, len(episodes), batch):
+        part = episodes[first : first + batch]
+        keep = len(part)
+        # A short last batch runs its last episode again in the spare envs; their rows are dropped.
+        td = env.reset(reset_tensordict(part + part[-1:] * (batch - keep), env.device), set_state=True)
         curves["start"].append(td["pose"][:keep].clone())
         frames, rows = [], {m: [] for m in metrics}
         for _ in range(periods):
@@ -132,7 +196,7 @@ def run_episodes(cfg: EvaluateConfig) -> dict[str, torch.Tensor]:
         for m in metrics:
             curves[m].append(torch.stack(rows[m], 1)[:keep])
         if cfg.video:
-            write_video(Path(cfg.out_dir) / f"{cfg.policy}_episode_{first}.mp4", frames, fps=2)
+            write_video(Path(cfg.out_dir) / f"{cfg.policy}_{part[0].id}.mp4", frames, fps=2)
     progress.close()
     return {m: torch.cat(c) for m, c in curves.items()}
 
@@ -152,20 +216,33 @@ def summarise(curves: dict[str, torch.Tensor]) -> dict:
     return out
 
 
-def markdown(cfg: EvaluateConfig, summary: dict) -> str:
+def command_line(cfg: EvaluateConfig) -> str:
+    """The ``evaluate`` command of ``cfg``'s main keys (the config fingerprint covers the rest)."""
+    keys = f"policy={cfg.policy} split={cfg.split} episodes={cfg.episodes} seed={cfg.seed}"
+    if cfg.checkpoint:
+        keys += f" checkpoint={cfg.checkpoint}"
+    if cfg.seeds:
+        keys += f" seeds=[{','.join(str(s) for s in cfg.seeds)}]"
+    if cfg.episode_file:
+        keys += f" episode_file={cfg.episode_file}"
+    if cfg.final:
+        keys += " final=true"
+    if cfg.completion.enabled:
+        keys += f" completion.enabled=true completion.checkpoint={cfg.completion.checkpoint!r}"
+    return f"python -m sea_torchrl.evaluate {keys}"
+
+
+def markdown(cfg: EvaluateConfig, summary: dict, method: str) -> str:
     metrics = [m for m in (*METRICS, *COMPLETED_METRICS) if m in summary]
     steps = [cfg.planner.goal_period * (i + 1) for i in range(len(summary["covp"]["curve"]))]
     cells = [f"{summary[m]['mean']:.2f} ± {summary[m]['ci95']:.2f}" for m in metrics]
     ratio = summary["ascp"]["mean"] / max(summary["covp"]["mean"], 1e-9)
-    command = f"policy={cfg.policy} split={cfg.split} episodes={cfg.episodes} seed={cfg.seed}"
-    if cfg.completion.enabled:
-        command += f" completion.enabled=true completion.checkpoint={cfg.completion.checkpoint!r}"
     lines = [
-        f"`python -m sea_torchrl.evaluate {command}`",
+        f"`{command_line(cfg)}`",
         "",
         "| policy | " + " | ".join(f"{NAMES[m]} m^2" for m in metrics) + " | ASCP / CovP |",
         "|---|" + "---:|" * (len(metrics) + 1),
-        f"| {cfg.policy} | " + " | ".join(cells) + f" | {ratio:.3f} |",
+        f"| {method} | " + " | ".join(cells) + f" | {ratio:.3f} |",
         "",
         "| low-level step | " + " | ".join(str(s) for s in steps) + " |",
         "|---|" + "---:|" * len(steps),
@@ -175,22 +252,91 @@ def markdown(cfg: EvaluateConfig, summary: dict) -> str:
     return "\n".join(lines)
 
 
-def run(cfg: EvaluateConfig) -> str:
-    curves = run_episodes(cfg)
+def result_path(out_dir: str | Path, method: str, split: str, training_seed: int | None = None) -> Path:
+    """The JSON of one run: ``<method>_<split>.json``, or ``<method>_<split>_seed<s>.json`` per seed."""
+    suffix = "" if training_seed is None else f"_seed{training_seed}"
+    return Path(out_dir) / f"{method}_{split}{suffix}.json"
+
+
+def per_seed(cfg: EvaluateConfig) -> list[tuple[EvaluateConfig, int | None]]:
+    """One config per training seed of ``cfg.seeds`` (its checkpoint's ``{seed}`` filled), with the seed;
+    without seeds, ``cfg`` and None."""
+    if not cfg.seeds:
+        return [(cfg, None)]
+    return [(replace(cfg, checkpoint=cfg.checkpoint.replace(SEED_PLACEHOLDER, str(s)), seeds=[]), s)
+            for s in cfg.seeds]
+
+
+def evaluate_one(cfg: EvaluateConfig, training_seed: int | None, file: EpisodeFile,
+                 episodes: tuple[Episode, ...]) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """Run one policy (one checkpoint) on ``episodes``; the JSON it writes (the keys of docs/evaluate.md) and
+    its curves.
+
+    Raises:
+        ValueError: ``training_seed`` is not the seed the checkpoint records.
+    """
+    policy = make_policy(cfg, cfg.env.house.resolution)
+    method, seed = cfg.policy, training_seed
+    if cfg.policy == "sac":
+        method = policy.recipe
+        check(
+            training_seed is None or policy.training_seed in (None, training_seed),
+            f"{cfg.checkpoint} was trained with seed {policy.training_seed}, not {training_seed}",
+        )
+        seed = policy.training_seed if training_seed is None else training_seed
+    curves = run_episodes(cfg, policy)
     summary = summarise({m: curves[m] for m in metrics_of(cfg)})
-    table = markdown(cfg, summary)
-    out = Path(cfg.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{cfg.policy}_{cfg.split}.json").write_text(
-        json.dumps({"config": asdict(cfg), **summary}, indent=1)
-    )
-    (out / f"{cfg.policy}_{cfg.split}.md").write_text(table + "\n")
-    return table
+    result = {
+        "method": method,
+        "training_seed": seed,
+        "episode_file": cfg.episode_file or file.name,
+        "episode_ids": [e.id for e in episodes],
+        "episode_scenes": [e.scene for e in episodes],
+        "config": asdict(cfg),
+        **summary,
+    }
+    return result, curves
 
 
-@hydra.main(config_path="pkg://sea_torchrl.recipes", config_name="evaluate", version_base="1.3")
-def main(cfg: DictConfig) -> None:
-    print(run(to_config(cfg)))
+def log_test_run(cfg: EvaluateConfig) -> Path:
+    """Append a line to ``out_dir/test_ledger.txt``: UTC time, command, git commit, config fingerprint."""
+    try:
+        described = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"],
+                                   cwd=Path(__file__).parent, capture_output=True, text=True, timeout=30)
+        commit = described.stdout.strip() if described.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"  # no git, or not a checkout (an installed package)
+    config = hashlib.sha256(fingerprint(asdict(cfg)).encode()).hexdigest()[:16]
+    time = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    path = Path(cfg.out_dir) / TEST_LEDGER
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as ledger:  # appended, never rewritten: every look at test stays on record
+        ledger.write(f"{time}\t{command_line(cfg)}\tcommit {commit}\tconfig {config}\n")
+    return path
+
+
+def run(cfg: EvaluateConfig) -> str:
+    """Evaluate (once per training seed of ``cfg.seeds``), write each run's JSON, markdown and PNG into
+    ``cfg.out_dir``; return the markdown tables."""
+    file, episodes = episode_list(cfg)
+    if cfg.split == "test":
+        log_test_run(cfg)  # before the run: an interrupted look at test is a look too
+    tables = []
+    for one, training_seed in per_seed(cfg):
+        result, curves = evaluate_one(one, training_seed, file, episodes)
+        path = write_json(result_path(cfg.out_dir, result["method"], cfg.split, training_seed), result)
+        table = markdown(one, {m: result[m] for m in metrics_of(one)}, result["method"])
+        write_text(path.with_suffix(".md"), table + "\n")
+        title = f"{result['method']} on {cfg.split}"
+        plot_curves(path.with_name(f"{path.stem}_curves.png"), {m: curves[m] for m in metrics_of(one)},
+                    cfg.planner.goal_period, title)
+        tables.append(table)
+    return "\n\n".join(tables)
+
+
+@command("evaluate")
+def main(cfg: EvaluateConfig) -> None:
+    print(run(cfg))
 
 
 if __name__ == "__main__":

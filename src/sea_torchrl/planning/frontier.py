@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -329,12 +330,51 @@ def _random_goals(n: int, generator: torch.Generator, device: torch.device) -> t
     return (torch.rand(n, 2, generator=generator) * 2.0 - 1.0).to(device)
 
 
+class _GoalStreams:
+    """Uniform random goals in [-1, 1]^2, one random stream per episode.
+
+    Where the tensordict carries ``episode_seed`` (N,) int64 (the sim env writes it), env ``i`` draws from a
+    CPU generator of its own, restarted from ``(seed, episode_seed[i])`` when its episode changes (another
+    episode seed, or ``is_init``): an episode's goals are the same whatever batch it runs in. Without
+    ``episode_seed`` (maps from elsewhere), one generator seeded by ``seed`` serves the whole batch.
+    """
+
+    def __init__(self, seed: int) -> None:
+        self.seed = int(seed)
+        self.shared = torch.Generator().manual_seed(self.seed)
+        self.episodes: torch.Tensor | None = None  # (N,) int64, the episode seed each stream started from
+        self.streams: list[torch.Generator] = []
+
+    def draw(self, tensordict: TensorDictBase, n: int, device: torch.device) -> torch.Tensor:
+        """(n, 2) float32 goals on ``device``, one per env of ``tensordict``."""
+        seeds = tensordict.get("episode_seed", None)
+        if seeds is None:
+            return _random_goals(n, self.shared, device)
+        seeds = seeds.reshape(n).cpu()
+        if self.episodes is None or len(self.episodes) != n:
+            self.streams = [torch.Generator() for _ in range(n)]
+            new = torch.ones(n, dtype=torch.bool)
+        else:
+            new = seeds != self.episodes
+        init = tensordict.get("is_init", None)
+        if init is not None:
+            new |= init.reshape(n).cpu()
+        for i in torch.nonzero(new).flatten().tolist():
+            # SeedSequence mixes the two seeds (any int64 episode seed, as 64 bits) into one stream seed.
+            mixed = np.random.SeedSequence([self.seed, int(seeds[i]) & (2**64 - 1)])
+            self.streams[i].manual_seed(int(mixed.generate_state(1, np.uint64)[0]))
+        self.episodes = seeds.clone()
+        return (torch.stack([torch.rand(2, generator=g) for g in self.streams]) * 2.0 - 1.0).to(device)
+
+
 # ------------------------------------------------------------------------------------------------- modules
 class RandomGoal(TensorDictModuleBase):
     """Uniform random long-term goals on the local map.
 
-    Card: in keys ``agent_local_cell`` (N, 2) int64 (only for the batch and device); out keys ``goal`` (N, 2)
-    float32 uniform in [-1, 1]^2; state: a ``torch.Generator`` seeded by ``seed``.
+    Card: in keys ``agent_local_cell`` (N, 2) int64 (only for the batch and device), and ``episode_seed``
+    (N,) int64 and ``is_init`` where present; out keys ``goal`` (N, 2) float32 uniform in [-1, 1]^2; state:
+    one random stream per episode, restarted from ``(seed, episode_seed)`` at each episode (the goals of an
+    episode do not depend on the batch), or one generator seeded by ``seed`` without ``episode_seed``.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -352,16 +392,17 @@ class RandomGoal(TensorDictModuleBase):
         self.set_seed(seed)
 
     def set_seed(self, seed: int) -> None:
-        """Restart the goal sequence from ``seed``."""
-        self.generator = torch.Generator().manual_seed(int(seed))
+        """Restart the goal sequences from ``seed``."""
+        self.goals = _GoalStreams(seed)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         ref = tensordict.get("agent_local_cell")
-        return tensordict.set(self.goal_key, _random_goals(ref.shape[0], self.generator, ref.device))
+        return tensordict.set(self.goal_key, self.goals.draw(tensordict, ref.shape[0], ref.device))
 
 
 class _FrontierExplorer(TensorDictModuleBase):
-    """Shared shell of the frontier explorers: keys, metre-to-cell conversion, the random fallback.
+    """Shared shell of the frontier explorers: keys, metre-to-cell conversion, the random fallback (per
+    episode where the tensordict has ``episode_seed``, as :class:`RandomGoal`'s goals).
 
     Subclasses define ``_cell(explored, obstacle, agent, tensordict) -> (cell (N, 2) int64, found (N,)
     bool)``; ``tensordict`` is there for the other keys an explorer reads.
@@ -385,8 +426,8 @@ class _FrontierExplorer(TensorDictModuleBase):
         self.set_seed(seed)
 
     def set_seed(self, seed: int) -> None:
-        """Restart the fallback goals' random sequence from ``seed``."""
-        self.generator = torch.Generator().manual_seed(int(seed))
+        """Restart the fallback goals' random sequences from ``seed``."""
+        self.goals = _GoalStreams(seed)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         explored, obstacle = tensordict.get("m_explored"), tensordict.get("m_obstacle")
@@ -395,7 +436,7 @@ class _FrontierExplorer(TensorDictModuleBase):
             raise ValueError(f"m_explored and m_obstacle must be (N, M, M), got {tuple(explored.shape)} and "
                              f"{tuple(obstacle.shape)}")
         cell, found = self._cell(explored, obstacle, agent, tensordict)
-        fallback = _random_goals(cell.shape[0], self.generator, cell.device)
+        fallback = self.goals.draw(tensordict, cell.shape[0], cell.device)
         goal = torch.where(found[:, None], cell_to_goal(cell, explored.shape[-1]), fallback)
         return tensordict.set(self.goal_key, goal)
 

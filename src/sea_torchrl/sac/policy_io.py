@@ -50,12 +50,15 @@ def make_policy_modules(cfg: PolicyConfig, local_size: int) -> tuple[PolicyFeatu
     return features, actor
 
 
-def save_policy(path: str | Path, actor: ProbabilisticActor, cfg: PolicyConfig, local_size: int) -> None:
-    """Write the actor's weights with its config, atomically."""
+def save_policy(path: str | Path, actor: ProbabilisticActor, cfg: PolicyConfig, local_size: int,
+                recipe: str = "sac", seed: int | None = None) -> None:
+    """Write the actor's weights with its config, the recipe's name and the training seed, atomically."""
     payload = {
         "format": FORMAT,
         "policy": asdict(cfg),
         "local_size": local_size,
+        "recipe": recipe,
+        "seed": seed,
         "actor": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
     }
     atomic_write(path, lambda f: torch.save(payload, f))
@@ -65,11 +68,14 @@ class GoalPolicy(TensorDictModuleBase):
     """``td -> td`` with ``goal``: the features, then the actor at its deterministic goal (tanh of the mean).
 
     Card: in keys those of :class:`~sea_torchrl.sac.features.PolicyFeatures`; out key ``goal`` (..., 2).
+    ``recipe`` and ``training_seed``: the recipe that trained it and its seed (None: not recorded).
     """
 
-    def __init__(self, features: PolicyFeatures, actor: ProbabilisticActor, config: PolicyConfig) -> None:
+    def __init__(self, features: PolicyFeatures, actor: ProbabilisticActor, config: PolicyConfig,
+                 recipe: str = "sac", training_seed: int | None = None) -> None:
         super().__init__()
         self.config = config  # which maps it reads (evaluate checks that completion is on when it needs it)
+        self.recipe, self.training_seed = recipe, training_seed  # evaluate's "method" and "training_seed"
         self.net = TensorDictSequential(features, actor)
         self.in_keys, self.out_keys = features.in_keys, ["goal"]
 
@@ -109,4 +115,7 @@ def load_policy(path: str | Path, local_size: int, device: str | torch.device = 
         raise ValueError(
             f"{path}: the actor's weights do not fit its config ({str(err).splitlines()[0]})"
         ) from None
-    return GoalPolicy(features, actor.eval().requires_grad_(False), cfg).to(device)
+    # Files written before the recipe and seed were recorded read as recipe "sac", seed unknown.
+    policy = GoalPolicy(features, actor.eval().requires_grad_(False), cfg, payload.get("recipe", "sac"),
+                        payload.get("seed"))
+    return policy.to(device)

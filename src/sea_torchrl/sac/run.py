@@ -2,9 +2,9 @@
 
 :func:`run` is the recipe: :func:`~sea_torchrl.sac.loop.collect_and_learn` (resumable), then
 ``policy.pt`` (the frozen actor), ``evaluate`` of ``sac`` and of ``random`` on the same val episodes
-(``eval/sac_val.json``, ``eval/random_val.json``, exactly ``evaluate``'s format), ``learning_curve.png``,
-``metrics.json`` and ``report.md`` (:mod:`sea_torchrl.sac.report`). A finished run rerun prints its result
-and exits.
+(``eval/<recipe name>_val.json``, ``eval/random_val.json``, exactly ``evaluate``'s format),
+``learning_curve.png``, ``metrics.json`` and ``report.md`` (:mod:`sea_torchrl.sac.report`). A finished run
+rerun prints its result and exits.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ METRICS = ("covp", "ascp", "covc", "ascc")
 
 def evaluate_policy(cfg: RunConfig, recipe: SACRecipe, out: Path, policy: str) -> dict[str, Any]:
     """``evaluate policy=<policy> split=val episodes=<eval_episodes>`` into ``out/eval``; its JSON."""
-    from sea_torchrl.evaluate import EvaluateConfig
+    from sea_torchrl.evaluate import EvaluateConfig, result_path
     from sea_torchrl.evaluate import run as evaluate
 
     fields = {k: getattr(cfg, k) for k in RunConfig.__dataclass_fields__}
@@ -43,7 +43,8 @@ def evaluate_policy(cfg: RunConfig, recipe: SACRecipe, out: Path, policy: str) -
     )
     ecfg = replace(ecfg, env=replace(ecfg.env, num_envs=min(cfg.env.num_envs, recipe.eval_episodes)))
     evaluate(ecfg)
-    return json.loads((out / "eval" / f"{policy}_val.json").read_text())
+    method = recipe.name if policy == "sac" else policy  # evaluate names a SAC run by its recipe
+    return json.loads(result_path(out / "eval", method, "val").read_text())
 
 
 def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any]:
@@ -64,7 +65,8 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
             return {**result, "summary": headline(result)}
     timings = Timings()
     trained = collect_and_learn(cfg, recipe, out, timings)
-    save_policy(out / POLICY_FILE, trained["actor"], recipe.policy, cfg.mapping.local_size)
+    save_policy(out / POLICY_FILE, trained["actor"], recipe.policy, cfg.mapping.local_size, recipe.name,
+                cfg.seed)
     with timings("evaluate"):
         scores = {p: evaluate_policy(cfg, recipe, out, p) for p in ("sac", *recipe.eval_baselines)}
     history = trained["history"]

@@ -39,7 +39,8 @@ class IndoorExplorationEnv(EnvBase):
       corrupted by ``noise`` (a stand-in for a learned segmenter); ``pose`` (N, 3) float32 ``x, y`` metres
       and ``theta`` radians in the world frame (exact, as the paper's ground-truth pose sensor);
       ``collision`` (N, 1) bool, the last forward move was blocked; ``scene_idx`` (N,) int64, the scene of
-      :attr:`scenes` each env's episode is in (metrics build the ground truth from it).
+      :attr:`scenes` each env's episode is in (metrics build the ground truth from it); ``start_pose``
+      (N, 3) float32, the episode's start pose; ``episode_seed`` (N,) int64, the episode's seed.
     - action: ``action`` (N,) int64, ``Categorical(3)``: 0 MoveForward ``forward_step`` metres,
       1 TurnLeft ``turn_angle_deg``, 2 TurnRight.
     - reward: ``reward`` (N, 1) float32, always 0 here: the learning signal comes from the mapping and
@@ -47,9 +48,13 @@ class IndoorExplorationEnv(EnvBase):
     - termination: never ``terminated``; ``truncated`` (and ``done``) after ``max_steps`` steps.
     - reset: each reset env draws a scene of its pool (``scene_order``) and a uniformly random navigable
       start with a uniform heading, or ``start_pose``, and an ``episode_seed`` (:attr:`episode_seed`, which
-      keys the noise): the reset tensordict's ``"episode_seed"`` entry, (N,) int64, where it has one, else a
-      draw from the env's seed; ``"_reset"`` resets only the masked envs (an all-False mask changes nothing)
-      and ``"_step"`` steps only the masked envs (likewise).
+      keys the noise) from the env's seed; ``"_reset"`` resets only the masked envs (an all-False mask
+      changes nothing) and ``"_step"`` steps only the masked envs (likewise).
+    - state: ``scene_idx``, ``start_pose`` and ``episode_seed`` are also the env's state (``state_spec``):
+      ``env.reset(td, set_state=True)`` starts the reset envs at the episodes ``td`` names, each entry
+      (N,)-batched, read for the reset envs only, and drawn as above where ``td`` lacks it (an episode file's
+      :func:`~sea_torchrl.episodes.reset_tensordict`); a plain reset, and TorchRL's automatic resets,
+      ignore them (TorchRL's ``set_state`` convention), so that a rollout's last state never replays.
 
     The ground truth stays out of the observations: :attr:`scenes` (the padded scene batch) and
     :attr:`scene_idx` (each env's scene) serve metrics.
@@ -86,6 +91,9 @@ class IndoorExplorationEnv(EnvBase):
         >>> td["next", "depth"].shape, td["next", "semantic"].dtype
         (torch.Size([2, 3, 1, 128, 128]), torch.uint8)
     """
+
+    # Reset entries name episodes (card, "state"): TorchRL then passes ``set_state`` to ``_reset``.
+    _supports_set_state = True
 
     def __init__(
         self,
@@ -146,6 +154,7 @@ class IndoorExplorationEnv(EnvBase):
         self.step_count = torch.zeros(n, dtype=torch.long, device=self.device)
         # Keys the observation noise's random streams (with step_count): set at each env's reset.
         self.episode_seed = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.episode_start = torch.zeros(n, 3, device=self.device)  # each episode's start pose
         self._resets = torch.zeros(n, dtype=torch.long, device=self.device)
         self._last_depth: torch.Tensor | None = None
         self._last_semantic: torch.Tensor | None = None
@@ -163,6 +172,15 @@ class IndoorExplorationEnv(EnvBase):
             pose=Unbounded(shape=(n, 3), dtype=torch.float32, device=self.device),
             collision=Binary(n=1, shape=(n, 1), dtype=torch.bool, device=self.device),
             scene_idx=Categorical(self.scenes.num_scenes, shape=(n,), dtype=torch.int64, device=self.device),
+            start_pose=Unbounded(shape=(n, 3), dtype=torch.float32, device=self.device),
+            episode_seed=Unbounded(shape=(n,), dtype=torch.int64, device=self.device),
+            shape=(n,),
+            device=self.device,
+        )
+        # The episode is also state (the card's "state"): TransformedEnv passes state entries down to _reset.
+        obs = self.observation_spec
+        self.state_spec = Composite(
+            {k: obs[k].clone() for k in ("scene_idx", "start_pose", "episode_seed")},
             shape=(n,),
             device=self.device,
         )
@@ -217,45 +235,66 @@ class IndoorExplorationEnv(EnvBase):
                                    mt_kernel=self.mt_kernel, camera=self.camera,
                                    episode_seed=self.episode_seed[idx], step=self.step_count[idx])
 
-    def _draw_episodes(self, envs: torch.Tensor) -> None:
-        """New scene and start pose for the envs indexed by ``envs``."""
+    def _reset_entry(self, tensordict: TensorDictBase | None, key: str, shape: tuple[int, ...],
+                     dtype: torch.dtype, envs: torch.Tensor) -> torch.Tensor | None:
+        """The ``key`` entry of a reset tensordict (``shape``, ``dtype``) for the envs ``envs``; None where
+        there is none."""
+        given = None if tensordict is None else tensordict.get(key, None)
+        if given is None:
+            return None
+        if not isinstance(given, torch.Tensor) or given.dtype != dtype or given.numel() != math.prod(shape):
+            raise ValueError(f"the reset entry {key!r} must be a {shape} {str(dtype).removeprefix('torch.')} "
+                             f"tensor; got {getattr(given, 'dtype', type(given))} "
+                             f"{tuple(getattr(given, 'shape', ()))}")
+        return given.reshape(shape).to(self.device)[envs]
+
+    def _draw_episodes(self, envs: torch.Tensor, tensordict: TensorDictBase | None) -> None:
+        """New scene and start pose for the envs indexed by ``envs``: the ``"scene_idx"`` and ``"start_pose"``
+        entries of ``tensordict`` (a reset with ``set_state``; None: none) where it has them, else drawn."""
         n, p = self.batch_size[0], self.scenes.num_scenes
-        if self.scene_order == "cycle":
-            scene = (envs + self._resets[envs] * n) % p
+        scene = self._reset_entry(tensordict, "scene_idx", (n,), torch.int64, envs)
+        if scene is None:
+            if self.scene_order == "cycle":
+                scene = (envs + self._resets[envs] * n) % p
+            else:
+                scene = torch.randint(p, (len(envs),), generator=self._rng).to(self.device)
+        elif not ((scene >= 0) & (scene < p)).all():
+            raise ValueError(f"the reset entry 'scene_idx' must lie in [0, {p}) (the scene pool); got "
+                             f"{scene.tolist()} for envs {envs.tolist()}")
+        pose = self._reset_entry(tensordict, "start_pose", (n, 3), torch.float32, envs)
+        if pose is not None:
+            ok = is_navigable(self.scenes.navigable, scene, pose[:, None, :2], self.scenes.resolution)[:, 0]
+            ok &= torch.isfinite(pose).all(-1)
+            if not ok.all():
+                raise ValueError(f"the reset entry 'start_pose' of envs {envs[~ok].tolist()} is not "
+                                 f"navigable in scenes {scene[~ok].tolist()}: {pose[~ok].tolist()}")
+        elif self._start_pose is not None:
+            pose = self._start_pose[envs]
         else:
-            scene = torch.randint(p, (len(envs),), generator=self._rng).to(self.device)
+            pose = self._sampler.sample_poses(scene, self._rng, self.scenes.resolution).to(self.device)
         self._resets[envs] += 1
         self.scene_idx[envs] = scene
-        if self._start_pose is not None:
-            self.pose[envs] = self._start_pose[envs]
-        else:
-            cells = self._sampler.sample(scene, self._rng).to(self.device)
-            xy = (cells.flip(-1).to(torch.float32) + 0.5) * self.scenes.resolution
-            theta = (torch.rand(len(envs), generator=self._rng) * 2 - 1).to(self.device) * math.pi
-            self.pose[envs] = torch.cat((xy, theta[:, None]), -1)
+        self.pose[envs] = pose
+        self.episode_start[envs] = pose
         self.step_count[envs] = 0
 
     def _set_episode_seeds(self, tensordict: TensorDictBase | None, envs: torch.Tensor) -> None:
         """``episode_seed`` of the envs indexed by ``envs``: the reset tensordict's ``"episode_seed"`` entry
         ((N,) int64, read for those envs only) where it has one, else a draw from the env's seed."""
-        n = self.batch_size[0]
-        given = None if tensordict is None else tensordict.get("episode_seed", None)
-        if given is None:
+        seeds = self._reset_entry(tensordict, "episode_seed", (self.batch_size[0],), torch.int64, envs)
+        if seeds is None:
             seeds = torch.randint(2**63 - 1, (len(envs),), generator=self._episode_rng)
-        elif not (isinstance(given, torch.Tensor) and given.dtype == torch.int64 and given.numel() == n):
-            raise ValueError(f"the reset entry 'episode_seed' must be a ({n},) int64 tensor; got "
-                             f"{getattr(given, 'dtype', type(given))} {tuple(getattr(given, 'shape', ()))}")
-        else:
-            seeds = given.reshape(n).to(self.device)[envs]
         self.episode_seed[envs] = seeds.to(self.device)
 
-    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+    def _reset(self, tensordict: TensorDictBase | None, set_state: bool = False,
+               **kwargs) -> TensorDictBase:
         n = self.batch_size[0]
         # The first reset draws every env, whatever the mask: none has an observation yet.
         envs = reset_envs(tensordict if self._last_depth is not None else None, n, self.device)
         if len(envs):  # an all-False mask (collectors send one) draws and renders nothing
-            self._draw_episodes(envs)
-            self._set_episode_seeds(tensordict, envs)
+            episodes = tensordict if set_state else None  # the card's "state": entries only with set_state
+            self._draw_episodes(envs, episodes)
+            self._set_episode_seeds(episodes, envs)
             depth, semantic = self._observe(envs)
             if self._last_depth is None or len(envs) == n:
                 self._last_depth, self._last_semantic = depth, semantic
@@ -302,6 +341,8 @@ class IndoorExplorationEnv(EnvBase):
                 "pose": self.pose.clone(),
                 "collision": collision[:, None],
                 "scene_idx": self.scene_idx.clone(),
+                "start_pose": self.episode_start.clone(),
+                "episode_seed": self.episode_seed.clone(),
                 "done": truncated.clone(),
                 "terminated": torch.zeros_like(truncated),
                 "truncated": truncated,

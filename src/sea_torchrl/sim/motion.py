@@ -162,6 +162,22 @@ class NavigableSampler:
         flat = self.table[scene_idx, k]
         return torch.stack((flat // self.width, flat % self.width), -1)
 
+    def sample_poses(self, scene_idx: torch.Tensor, generator: torch.Generator,
+                     resolution: float) -> torch.Tensor:
+        """Draw one start pose per agent: a navigable cell's centre (:meth:`sample`), then a uniform heading.
+
+        Args:
+            scene_idx: (N,) int64.
+            generator: a CPU ``torch.Generator`` (the cells draw first, then the headings).
+            resolution: metres per cell.
+
+        Returns:
+            (N, 3) float32 ``x, y`` metres and ``theta`` radians in ``[-pi, pi)``, on the table's device.
+        """
+        xy = (self.sample(scene_idx, generator).flip(-1).to(torch.float32) + 0.5) * resolution
+        theta = (torch.rand(scene_idx.shape, generator=generator) * 2 - 1).to(xy.device) * math.pi
+        return torch.cat((xy, theta[:, None]), -1)
+
 
 __all__ = ["MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "NUM_ACTIONS", "wrap_angle", "is_navigable",
            "step_agents", "NavigableSampler"]
