@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import importlib.resources
 import linecache
 import os
 import re
@@ -174,6 +175,19 @@ def split_flags(args: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 # ------------------------------------------------------------------------------------------- overrides
+@functools.cache
+def config_groups() -> dict[str, list[str]]:
+    """The package's config groups and their options: ``recipes/<group>/<option>.yaml`` (``recipe`` ->
+    ``completion, sac, sac_hour``; ``env`` -> ``indoor``). Read from the folder, as hydra's own lookup of
+    a group's options costs most of a second each."""
+    root = importlib.resources.files(CONFIG_MODULE)
+    return {
+        d.name: sorted(f.name.removesuffix(".yaml") for f in d.iterdir() if f.name.endswith(".yaml"))
+        for d in sorted(root.iterdir(), key=lambda d: d.name)
+        if d.is_dir() and not d.name.startswith(("_", "."))
+    }
+
+
 @contextmanager
 def config_module() -> Iterator[Any]:
     """Hydra initialised on the package's configs (``recipes/``) for composing; its config loader."""
@@ -214,8 +228,8 @@ def check_overrides(config_name: str, overrides: Sequence[str], compose_all: boo
         parsed = OverridesParser.create().parse_overrides(list(overrides))
     except HydraException as err:
         raise UsageError(" ".join(str(err).split())) from None
-    with config_module() as loader:
-        groups = [o for o in parsed if not o.is_hydra_override() and loader.get_group_options(o.key_or_group)]
+    with config_module():
+        groups = [o for o in parsed if o.key_or_group in config_groups()]
         chosen = [o.input_line for o in groups if not o.is_sweep_override()]
         known = config_keys(compose_config(config_name, chosen))
         out = []

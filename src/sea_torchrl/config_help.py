@@ -258,8 +258,14 @@ def composed(config_name: str, overrides: list[str]) -> tuple[DictConfig, DictCo
     """An entry point's config composed with ``overrides``, and the config to probe its checks on.
 
     A config group left ``???`` (``train``'s ``recipe``) is left out of the first (``~recipe``), so that
-    its key shows as ``???``; the probe config takes the group's first option.
+    its key shows as ``???``; the probe config takes the group's first option. Read only: the same
+    composition is returned each time.
     """
+    return _composed(config_name, tuple(overrides))
+
+
+@functools.cache
+def _composed(config_name: str, overrides: tuple[str, ...]) -> tuple[DictConfig, DictConfig]:
     from sea_torchrl.cli import MissingGroup, compose_config, config_module
 
     with config_module():
@@ -272,12 +278,12 @@ def composed(config_name: str, overrides: list[str]) -> tuple[DictConfig, DictCo
 
 
 def group_options(config_name: str) -> dict[str, list[str]]:
-    """Config group -> its options (``recipe`` -> ``completion, sac, sac_hour``)."""
-    from sea_torchrl.cli import config_module
+    """The config groups of an entry point's config and their options (``recipe`` -> ``completion, sac,
+    sac_hour``)."""
+    from sea_torchrl.cli import config_groups
 
     cfg = composed(config_name, [])[0]
-    with config_module() as loader:
-        return {k: loader.get_group_options(k) for k in cfg if loader.get_group_options(k)}
+    return {k: options for k, options in config_groups().items() if k in cfg.keys()}  # missing ones too
 
 
 def help_text(config_name: str, module: str, overrides: list[str]) -> str:
@@ -293,7 +299,7 @@ def help_text(config_name: str, module: str, overrides: list[str]) -> str:
         "file is refused in one line (exit status 2); --debug (or SEA_DEBUG=1) shows the traceback.",
     ]
     for group, options in groups.items():
-        missing = OmegaConf.is_missing(cfg, group) if group in cfg else True
+        missing = OmegaConf.is_missing(cfg, group)
         if len(options) > 1 or missing:
             lines.append(f"Config group {group}=<{'|'.join(options)}>"
                          + (f": python -m {module} {group}=<name> --help lists its keys" if missing else ""))
