@@ -252,9 +252,9 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
                 for row in ended:  # every episode is logged, whatever log_every
                     episode = {f"episode/{k}": row[k] for k in ("return", *EPISODE_KEYS) if k in row}
                     log_scalars(logger, episode, decisions)
-                last = next((r["return"] for r in reversed(history)), float("nan"))
+                last = f"{history[-1]['return']:.2f}" if history else "none yet"
                 bar.update(data.numel())
-                bar.set_postfix_str(f"{decisions / max(wall, 1e-9):.1f} dec/s, last return {last:.2f}")
+                bar.set_postfix_str(f"{decisions / max(wall, 1e-9):.1f} dec/s, last return {last}")
             if decisions - last_ckpt >= recipe.checkpoint_every or decisions >= recipe.total_frames:
                 with timings("checkpoint"):
                     save()
