@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import torch
+import numpy as np
 
 from sea_torchrl.atomic import atomic_write
+from sea_torchrl.paired_stats import bootstrap_means, percentile_interval, resample_counts
 
 #: Bootstrap resamples of the paired intervals.
 RESAMPLES = 10_000
@@ -60,8 +61,9 @@ def learning_curve(path: Path, history: list[dict[str, Any]], random_scores: dic
 
 
 def paired_difference(a: dict[str, Any], b: dict[str, Any], metric: str, seed: int) -> dict[str, float]:
-    """Mean of ``a - b`` over the episodes both ran (``evaluate`` JSONs of the same episodes: one per house,
-    the same start), with a 95 % percentile bootstrap interval over episodes.
+    """Mean of ``a - b`` over the episodes both ran (``evaluate`` JSONs of the same episodes), with a 95 %
+    percentile bootstrap interval over houses (:mod:`sea_torchrl.paired_stats`, as ``compare`` draws it;
+    each episode its own house when the JSON does not record ``episode_scenes``).
 
     Examples:
         >>> a = {"covp": {"episodes": [3.0, 5.0, 4.0]}}
@@ -70,16 +72,14 @@ def paired_difference(a: dict[str, Any], b: dict[str, Any], metric: str, seed: i
         >>> d["mean"], d["lo"] <= d["mean"] <= d["hi"]
         (2.0, True)
     """
-    x = torch.tensor(a[metric]["episodes"], dtype=torch.float64)
-    y = torch.tensor(b[metric]["episodes"], dtype=torch.float64)
+    x, y = np.asarray(a[metric]["episodes"], np.float64), np.asarray(b[metric]["episodes"], np.float64)
     if x.shape != y.shape:
         raise ValueError(f"{metric}: {len(x)} and {len(y)} episodes: only runs of the same episodes pair")
-    diff = x - y
-    g = torch.Generator().manual_seed(seed)
-    idx = torch.randint(0, len(diff), (RESAMPLES, len(diff)), generator=g)
-    boot = diff[idx].mean(1)
-    lo, hi = torch.quantile(boot, torch.tensor([0.025, 0.975], dtype=torch.float64)).tolist()
-    return {"mean": float(diff.mean()), "lo": lo, "hi": hi, "episodes": len(diff)}
+    scenes = a.get("episode_scenes", list(range(len(x))))
+    _, house = np.unique(np.asarray(scenes), return_inverse=True)
+    houses, seeds = resample_counts(int(house.max()) + 1, 1, resamples=RESAMPLES, seed=seed)
+    lo, hi = percentile_interval(bootstrap_means((x - y)[None], house, houses, seeds), 0.05)
+    return {"mean": float((x - y).mean()), "lo": lo, "hi": hi, "episodes": len(x)}
 
 
 def markdown(result: dict[str, Any], scores: dict[str, dict[str, Any]], metrics: tuple[str, ...]) -> str:
