@@ -243,8 +243,11 @@ def node_text(node: NodeDoc) -> list[str]:
 
 def node_markdown(node: NodeDoc, heading: str = "####") -> list[str]:
     """A node's keys as a markdown table (the same doc, type, default and allowed values as ``--help``)."""
-    cell = lambda s: s.replace("|", "\\|").replace("<", "\\<")  # noqa: E731
-    out = [f"{heading} `{node.path or 'top level'}` ({node.cls.__name__})", "", cell(node.summary), ""]
+    def cell(text: str) -> str:  # reST roles as code, and no table or HTML syntax
+        return re.sub(r":\w+:`~?([^`]*)`", r"`\1`", text).replace("|", "\\|").replace("<", "\\<")
+
+    title = f"`{node.path}`" if node.path else "top level"
+    out = [f"{heading} {title} ({node.cls.__name__})", "", cell(node.summary), ""]
     out += ["| key | default | type | allowed | meaning |", "|---|---|---|---|---|"]
     out += [
         f"| `{k.key}` | `{cell(k.default)}` | {cell(k.type)} | {cell(k.allowed)} | {cell(k.doc)} |"
@@ -283,7 +286,8 @@ def group_options(config_name: str) -> dict[str, list[str]]:
     from sea_torchrl.cli import config_groups
 
     cfg = composed(config_name, [])[0]
-    return {k: options for k, options in config_groups().items() if k in cfg.keys()}  # missing ones too
+    keys = set(cfg.keys())  # `in cfg` is False for a missing value (train's recipe)
+    return {k: options for k, options in config_groups().items() if k in keys}
 
 
 def help_text(config_name: str, module: str, overrides: list[str]) -> str:

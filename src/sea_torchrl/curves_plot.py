@@ -62,8 +62,9 @@ def plot_curves(path: str | Path, curves: dict[str, torch.Tensor], period: int, 
         high = [m + h for m, h in zip(mean, half, strict=True)]
         ax.fill_between(steps, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("low-level step")
-    ax.set_ylabel("m^2 (mean over episodes, band: 95 % interval of the mean)")
-    ax.set_title(f"{title}, {len(next(iter(curves.values())))} episodes")
+    ax.set_ylabel("area, m^2 (mean over episodes)")
+    episodes = len(next(iter(curves.values())))
+    ax.set_title(f"{title}, {episodes} episodes (band: 95 % interval of the mean)", fontsize=10)
     ax.legend()
     fig.tight_layout()
     path = Path(path)
