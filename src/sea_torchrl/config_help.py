@@ -44,6 +44,7 @@ ENTRY_POINTS: dict[str, str] = {
     "train": "sea_torchrl.train",
     "evaluate": "sea_torchrl.evaluate",
     "compare": "sea_torchrl.compare",
+    "episodes": "sea_torchrl.episodes",
     "bench": "sea_torchrl.bench",
     "viz": "sea_torchrl.viz",
     "calibrate": "sea_torchrl.calibrate",
@@ -293,7 +294,9 @@ def group_options(config_name: str) -> dict[str, list[str]]:
 def help_text(config_name: str, module: str, overrides: list[str]) -> str:
     """What ``python -m <module> [overrides] --help`` prints: usage, then every key by node."""
     cfg, probe = composed(config_name, overrides)
-    doc = (sys.modules[module].__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
+    entry = sys.modules[module]
+    module = getattr(getattr(entry, "__spec__", None), "name", None) or module  # __main__ under python -m
+    doc = (entry.__doc__ or "").strip().split("\n\n")[0].replace("\n", " ")
     groups = group_options(config_name)
     lines = [
         plain_text(doc),
