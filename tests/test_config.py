@@ -27,7 +27,8 @@ def test_default_recipe_composes_to_checked_objects():
         ("backend=numba", "backend: got 'numba'; allowed: one of ('auto', 'torch', 'kernel')"),
         (
             "completion.checkpoint=nets.ckpt",
-            "completion.checkpoint: got 'nets.ckpt'; allowed: '' (the shipped default) or a path ending in .pt",
+            "completion.checkpoint: got 'nets.ckpt'; allowed: '' (the shipped default) or a path ending in "
+            ".pt",
         ),
     ],
 )

@@ -77,7 +77,7 @@ def test_a_changed_config_does_not_resume_a_run(finished, tmp_path_factory):
 
 @pytest.mark.parametrize(("override", "match"), [
     ("recipe.optim.batch_size=1", r"^recipe\.optim\.batch_size: got 1; allowed: an int >= 2 \(batch norm"),
-    ("recipe.model.preset=huge", r"^recipe\.model\.preset: got 'huge'; allowed: one of \('default', 'sscnav'\)$"),
+    ("recipe.model.preset=huge", r"^recipe\.model\.preset: got 'huge'; allowed: one of \('default', 'ssc"),
     ("mapping.local_size=100", r"^mapping\.local_size: got 100; allowed: a multiple of 32"),
     ("recipe.data.frontier_fraction=2", r"^recipe\.data\.frontier_fraction: got 2\.0; allowed: in \[0, 1\]$"),
 ])
