@@ -133,9 +133,10 @@ class SegmentationNoise:
 
     # Not frozen: hydra uses this dataclass as a structured-config node, and frozen nodes refuse overrides.
     model: str = "viewpoint"
-    misread_near: float = 0.15
-    misread_far: float = 0.65
-    misread_grazing: float = 0.65
+    # Calibrated on train (docs/results.md, "Perception v2"): nearest frontier's ASCP / CovP 0.44 with votes.
+    misread_near: float = 0.2
+    misread_far: float = 0.85
+    misread_grazing: float = 0.85
     blob_size: int = 16
     lookalike_prob: float = 0.8
     depth_noise_far: float = 0.008
@@ -193,7 +194,7 @@ class SegmentationNoise:
         Examples:
             >>> k = SegmentationNoise().viewpoint_knobs()
             >>> round(k.z_near, 3), k.bleed_threshold, k.blob
-            (-1.036, 77, 16)
+            (-0.842, 77, 16)
         """
         probit = statistics.NormalDist().inv_cdf
         misread = self.misread_near > 0
