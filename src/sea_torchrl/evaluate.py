@@ -331,7 +331,28 @@ def run(cfg: EvaluateConfig) -> str:
         plot_curves(path.with_name(f"{path.stem}_curves.png"), {m: curves[m] for m in metrics_of(one)},
                     cfg.planner.goal_period, title)
         tables.append(table)
-    return "\n\n".join(tables)
+    hint = compare_command(Path(cfg.out_dir), cfg.split)
+    return "\n\n".join(tables + ([hint] if hint else []))
+
+
+def compare_command(out_dir: Path, split: str) -> str | None:
+    """The ``compare`` command over every ``*_<split>*.json`` in ``out_dir`` once there are two or more
+    methods (baseline: ``random`` if present, else the first by name); None before that.
+
+    Examples:
+        >>> import tempfile
+        >>> d = Path(tempfile.mkdtemp())
+        >>> for name in ("random_val.json", "sac_val_seed0.json", "sac_val_seed1.json"):
+        ...     _ = (d / name).write_text("{}")
+        >>> print(compare_command(d, "val").replace(str(d) + "/", "").split(": ")[1])
+        python -m sea_torchrl.compare baseline=random_val.json runs=[sac_val_seed0.json,sac_val_seed1.json]
+    """
+    files = sorted(out_dir.glob(f"*_{split}.json")) + sorted(out_dir.glob(f"*_{split}_seed*.json"))
+    if len({f.name.split(f"_{split}")[0] for f in files}) < 2:
+        return None
+    base = next((f for f in files if f.name == f"random_{split}.json"), files[0])
+    runs = ",".join(str(f) for f in files if f != base)
+    return f"compare these runs: python -m sea_torchrl.compare baseline={base} runs=[{runs}]"
 
 
 @command("evaluate")
