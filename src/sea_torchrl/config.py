@@ -10,7 +10,7 @@ Examples:
     >>> to_config(cfg)
     Traceback (most recent call last):
     ...
-    ValueError: bad config value at 'env': num_envs must be an int >= 1; got 0
+    sea_torchrl.config_errors.ConfigError: env.num_envs: got 0; allowed: an int >= 1
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from sea_torchrl.backend import BACKENDS
 from sea_torchrl.camera import Camera
+from sea_torchrl.config_errors import ConfigError
 from sea_torchrl.mapping.evidence import DEFAULT_FUSION, FUSION_MODES
 from sea_torchrl.mapping.projection import HeightBands
 from sea_torchrl.mapping.view_quality import NEAR_RANGE
@@ -233,16 +234,16 @@ def _check_tree(node: DictConfig, path: str) -> None:
     try:
         OmegaConf.to_object(node)
     except ValueError as err:
-        if str(err).startswith("bad config value"):
+        if isinstance(err, ConfigError):
             raise
-        raise ValueError(f"bad config value at '{path or 'root'}': {err}") from None
+        raise ConfigError(path, str(err), list(node)) from None
 
 
 def to_config(cfg: DictConfig | Any) -> Any:
     """Check a composed config and return it as dataclass objects.
 
     Raises:
-        ValueError: naming the key path, the value and what is allowed.
+        ConfigError: a ValueError in one line, naming the key path, the value and what is allowed.
     """
     if is_dataclass(cfg) and not isinstance(cfg, type):
         return cfg

@@ -35,6 +35,7 @@ from sea_torchrl.atomic import atomic_write
 from sea_torchrl.sac.features import PolicyFeatures, map_channels
 from sea_torchrl.sac.networks import make_actor_critic
 from sea_torchrl.sac.recipe import PolicyConfig
+from sea_torchrl.torch_files import read_torch_file
 
 #: Format tag of ``policy.pt``.
 FORMAT = "sea_torchrl.sac.policy/1"
@@ -95,10 +96,7 @@ def load_policy(path: str | Path, local_size: int, device: str | torch.device = 
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such policy file (a recipe=sac run writes <out_dir>/policy.pt)")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
-        raise ValueError(f"{path} is not a readable policy file ({type(err).__name__})") from None
+    payload = read_torch_file(path, "policy file (a policy.pt of recipe=sac)")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path} is not a SAC policy of this package (expected format {FORMAT!r})")
     if payload["local_size"] != local_size:
