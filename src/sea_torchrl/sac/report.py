@@ -103,7 +103,7 @@ def markdown(result: dict[str, Any], scores: dict[str, dict[str, Any]], metrics:
     for base, diffs in result.get("paired", {}).items():
         lines += [
             "",
-            f"sac - {base}, paired by episode (mean, 95 % bootstrap interval over episodes):",
+            f"sac - {base}, paired by episode (mean, 95 % bootstrap interval over houses):",
             "",
             "| metric | difference m^2 | interval | verdict |",
             "|---|---:|---|---|",
