@@ -142,10 +142,12 @@ def test_evaluate_refuses_a_bad_policy_file_in_one_line(finished, tmp_path):
 
 
 @pytest.mark.parametrize(("override", "match"), [
-    ("recipe.replay.prb=true", "prb must be false"),
-    ("recipe.frames_per_batch=3", "must be a multiple of frames_per_batch"),
-    ("recipe.optim.gamma=1.5", r"gamma must lie in \(0, 1\)"),
-    ("recipe.policy.block=5", "must be a multiple of 4 x recipe.policy.block"),
+    ("recipe.replay.prb=true", r"^recipe\.replay\.prb: must be false: prioritized replay needs torchrl's"),
+    ("recipe.frames_per_batch=3",
+     r"^recipe\.total_frames: got 16; allowed: a multiple of frames_per_batch \(3\)$"),
+    ("recipe.optim.gamma=1.5", r"^recipe\.optim\.gamma: got 1\.5; allowed: in \(0, 1\)$"),
+    ("recipe.policy.block=5",
+     r"^mapping\.local_size: got 64; allowed: a multiple of 4 x recipe\.policy\.block \(5\)$"),
 ])
 def test_bad_recipe_values_are_refused_before_work(tmp_path, override, match):
     with pytest.raises(ValueError, match=match):
