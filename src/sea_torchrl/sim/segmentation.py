@@ -88,7 +88,8 @@ class SegmentationNoise:
             it, kept to reproduce older results); each model reads only its own knobs (marked below).
         misread_near: viewpoint: probability that a labelled pixel is misread when its surface is 1 m away
             (``NEAR_M``, range along the ray) and seen head-on (cos of incidence 1), in (0, 1); 0 with the
-            next two turns misreads off.
+            next two turns misreads off. The three defaults are calibrated on train (docs/results.md,
+            "Perception v2": nearest frontier's ASCP / CovP 0.44 with votes fusion).
         misread_far: viewpoint: the same at 5 m (``FAR_M``) head-on, in [misread_near, 1).
         misread_grazing: viewpoint: the same at 1 m seen at grazing incidence (cos 0), in [misread_near, 1).
             The probit of the probability is linear in range and in ``1 - cos`` through these three points:
@@ -133,7 +134,6 @@ class SegmentationNoise:
 
     # Not frozen: hydra uses this dataclass as a structured-config node, and frozen nodes refuse overrides.
     model: str = "viewpoint"
-    # Calibrated on train (docs/results.md, "Perception v2"): nearest frontier's ASCP / CovP 0.44 with votes.
     misread_near: float = 0.2
     misread_far: float = 0.85
     misread_grazing: float = 0.85
