@@ -213,8 +213,8 @@ def test_bad_modes_and_missing_quality_are_refused():
     frame = FrameProjection.from_maps(win, win > 1, win > 0, torch.tensor([[0, 0]]))
     with pytest.raises(ValueError, match="near_range"):
         fuse_window(*maps, frame, evidence=evidence)
-    with pytest.raises(ValueError, match="evidence.score"):
-        fuse_window(*maps, frame, evidence=ViewEvidence(evidence.views, evidence.score[:, :2]))
+    with pytest.raises(ValueError, match="evidence.data"):
+        fuse_window(*maps, frame, evidence=ViewEvidence(evidence.data[:, :2].contiguous()))
     with pytest.raises(ValueError, match="near_range must be a finite number of metres > 0; got 0"):
         view_quality(torch.ones(1, 1, 16, 16), CAM, 0)
     assert FUSION_MODES == ("last", "best_view", "votes")

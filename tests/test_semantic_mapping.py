@@ -252,13 +252,13 @@ def test_each_fusion_keeps_its_evidence_and_a_partial_reset_clears_it(two_rooms,
     assert (evidence is None) == (maps == 0)
     if evidence is None:
         return
-    assert len(evidence.maps()) == maps and all(m.shape == (3, SMALL_MAP, SMALL_MAP) for m in evidence.maps())
+    assert evidence.data.shape == (3, SMALL_MAP, SMALL_MAP, maps)
     assert int(evidence.views.max()) == 3  # turning 30 degrees a step, a 79 degree view holds a cell 3 frames
     assert torch.equal(evidence.views > 0, mapping.state.explored)  # every seen cell counts its views
-    before = [m.clone() for m in evidence.maps()]
+    before = evidence.data.clone()
     mask = torch.tensor([False, True, False])
     env.reset(td.clone().set("_reset", mask[:, None]))
-    assert all(torch.equal(m[~mask], b[~mask]) for m, b in zip(evidence.maps(), before, strict=True))
+    assert torch.equal(evidence.data[~mask], before[~mask])
     assert int(evidence.views[1].max()) == 1  # the reset frame only
 
 

@@ -221,9 +221,9 @@ def _fuse_inputs(seed: int):
             for low, high in ((250, 256), (0, 256), (0, 41), (0, 256))
         )
         runners = () if fusion == "best_view" else (runner, runner_score.minimum(score))
-        evidence = ViewEvidence(views, score, *runners)
+        evidence = ViewEvidence.from_maps(views, score, *runners)
         if f == 1280:
-            evidence = ViewEvidence(*(None if m is None else torch.zeros_like(m) for m in evidence))
+            evidence.data.zero_()
     return (*maps, frame, evidence), {}, lambda result, args, kwargs: (result, args[:3], args[4])
 
 

@@ -1,12 +1,13 @@
 """The mapping step's CPU kernels against its torch ops, per stage, on the same frames in the same run.
 
-For each N the low-level pipeline (generated houses, default noise, near floor on, the config's camera and
-maps) runs a few random steps; then each stage is called again on that step's frames and maps with
-``backend="torch"`` and ``backend="kernel"`` in alternate rounds (so that a slow spell of the machine hits
-both alike): :func:`~sea_torchrl.mapping.projection.project_frame`, ``fuse_window``, ``mark_near_floor``,
-the three ``crop_at`` of the local maps, :func:`~sea_torchrl.mapping.metrics.coverage_deltas`, and the
-whole ``SemanticMapping._step`` + ``ExplorationMetrics._step`` of a low-level step. The two backends give
-the same maps (tested), so only the time differs.
+For each N the low-level pipeline (generated houses, default noise, near floor on, the config's camera,
+maps and fusion mode) runs a few random steps; then each stage is called again on that step's frames and
+maps with ``backend="torch"`` and ``backend="kernel"`` in alternate rounds (so that a slow spell of the
+machine hits both alike): :func:`~sea_torchrl.mapping.projection.project_frame` and ``fuse_window`` (with
+the view quality and the evidence of the fusion mode), ``mark_near_floor``, the three ``crop_at`` of the
+local maps, :func:`~sea_torchrl.mapping.metrics.coverage_deltas`, and the whole ``SemanticMapping._step`` +
+``ExplorationMetrics._step`` of a low-level step. The two backends give the same maps (tested), so only the
+time differs.
 
 Examples:
     >>> from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
@@ -64,10 +65,11 @@ def time_stages(
         mapping._step(td, next_td)
         metric._step(td, next_td)
 
+    near_range = None if mapping.fusion == "last" else mapping.near_range  # the config's fusion mode
     stages: dict[str, Callable[[str], object]] = {
         "project_frame": lambda b: project_frame(depth, semantic, pose, camera, res, state.origin,
-                                                 mapping.bands, b),
-        "fuse_window": lambda b: fuse_window(*maps, frame, b),
+                                                 mapping.bands, b, near_range),
+        "fuse_window": lambda b: fuse_window(*maps, frame, b, state.evidence),
         "mark_near_floor": lambda b: mark_near_floor(state.explored, depth, pose, camera, res, state.origin,
                                                      reach, backend=b),
         "crop_at x 3": lambda b: [crop_at(g, corner, (m, m), backend=b) for g in maps],

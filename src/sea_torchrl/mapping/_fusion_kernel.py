@@ -32,8 +32,8 @@ class _FuseArrays(NamedTuple):
         labels: (n * H * W,) uint8, obstacle and explored (n * H * W,) bool: the flat maps, updated in place.
         mode: 0 ``last``, 1 ``best_view``, 2 ``votes`` (``evidence.FUSION_MODES`` order).
         quality: (K,) uint8 the listed cells' view quality (empty for ``last``).
-        views, score, runner, runner_score: (n * H * W,) uint8 the flat evidence maps, updated in place
-            (empty where the mode keeps none).
+        evidence: (n * H * W * C,) uint8 the flat evidence, C bytes per cell, updated in place (empty for
+            ``last``); channels: C (0 for ``last``).
         target, before, after: (K,) int64, uint8, uint8 out: the map cells written (window cells off the map
             skipped, order kept) and their labels before and after.
     """
@@ -49,10 +49,8 @@ class _FuseArrays(NamedTuple):
     explored: np.ndarray
     mode: int
     quality: np.ndarray
-    views: np.ndarray
-    score: np.ndarray
-    runner: np.ndarray
-    runner_score: np.ndarray
+    evidence: np.ndarray
+    channels: int
     target: np.ndarray
     before: np.ndarray
     after: np.ndarray
@@ -74,14 +72,14 @@ def fuse_window_kernel(
     none = torch.empty(0, dtype=torch.uint8)
     mode = 0 if evidence is None else FUSION_MODES.index(evidence.mode)
     quality = none if evidence is None else frame.quality.contiguous()
-    grids = [none if grid is None else grid.view(-1) for grid in (evidence or ViewEvidence(none, none))]
+    data = none if evidence is None else evidence.data
     kernel_threads()
     count = _fuse_cells(_FuseArrays(
         frame.cells.contiguous().numpy(), frame.keys.contiguous().numpy(),
         frame.corner.to(torch.int64).contiguous().numpy(), frame.size, height, width,
         full_labels.view(-1).numpy(), full_obstacle.view(-1).numpy(), full_explored.view(-1).numpy(),
-        mode, quality.numpy(), *(grid.numpy() for grid in grids), target.numpy(), before.numpy(),
-        after.numpy(),
+        mode, quality.numpy(), data.view(-1).numpy(), 0 if evidence is None else data.shape[-1],
+        target.numpy(), before.numpy(), after.numpy(),
     ))
     if count < 0:
         raise ValueError("frame.cells must list each env's window cells in env order, as project_frame does")
@@ -109,10 +107,8 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
     explored = arrays.explored
     mode = arrays.mode
     quality = arrays.quality
-    views = arrays.views
-    score = arrays.score
-    runner = arrays.runner
-    runner_score = arrays.runner_score
+    evidence = arrays.evidence
+    channels = arrays.channels
     target = arrays.target
     before = arrays.before
     after = arrays.after
@@ -141,8 +137,8 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
         return -1
     for i in range(n):
         written[i + 1] += written[i]
-    # The evidence after each listing, written once all are read (empty where the mode keeps none).
-    evidence = np.empty((4, written[n] if mode > 0 else 0), np.uint8)
+    # The evidence after each listing, written once all are read (empty for last).
+    fused = np.empty((written[n] if mode > 0 else 0, max(channels, 1)), np.uint8)
     for i in numba.prange(n):
         # Every value before any write: a cell listed twice reads the same values both times.
         o = written[i]
@@ -155,13 +151,13 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
                 if mode == 0:
                     after[o] = before[o] if label == 0 else label  # void keeps the class
                 else:
-                    seen = views[t]
-                    evidence[0, o] = seen + (seen < 255)  # saturating
+                    e = t * channels
+                    fused[o, 0] = evidence[e] + (evidence[e] < 255)  # views, saturating
                     if mode == 1:
-                        after[o], evidence[1, o] = _best_view(label, quality[j], before[o], score[t])
+                        after[o], fused[o, 1] = _best_view(label, quality[j], before[o], evidence[e + 1])
                     else:
-                        after[o], evidence[1, o], evidence[2, o], evidence[3, o] = _votes(
-                            label, quality[j], before[o], score[t], runner[t], runner_score[t]
+                        after[o], fused[o, 1], fused[o, 2], fused[o, 3] = _votes(
+                            label, quality[j], before[o], evidence[e + 1], evidence[e + 2], evidence[e + 3]
                         )
                 o += 1
         o = written[i]
@@ -172,9 +168,8 @@ def _fuse_cells(arrays: _FuseArrays) -> int:  # pragma: no cover - compiled; tes
                 obstacle[t] |= keys[j] >= OBSTACLE_KEY
                 labels[t] = after[o]
                 if mode > 0:
-                    views[t], score[t] = evidence[0, o], evidence[1, o]
-                if mode == 2:
-                    runner[t], runner_score[t] = evidence[2, o], evidence[3, o]
+                    for c in range(channels):
+                        evidence[t * channels + c] = fused[o, c]
                 o += 1
     return written[n]
 
@@ -189,21 +184,22 @@ def _best_view(label, quality, held_label, held_quality):  # pragma: no cover - 
 
 @numba.njit(cache=True, inline="always")
 def _votes(label, quality, leader, lead_weight, runner, runner_weight):  # pragma: no cover - compiled
-    """``votes`` of one listing: (leader, its weight, runner-up, its weight) after, as uint8."""
+    """``votes`` of one listing: (leader, its weight, runner-up, its weight) after, as uint8; selects, not
+    jumps (the listings' classes are unpredictable)."""
     lead, second = np.int32(leader), np.int32(runner)
     lead_w, second_w = np.int32(lead_weight), np.int32(runner_weight)
     vote, weight = np.int32(label), (np.int32(quality) >> VOTE_SHIFT) + 1
-    if vote > 0:
-        if vote == lead:
-            lead_w += weight
-        elif vote == second:
-            second_w += weight
-        elif weight >= second_w:
-            second, second_w = vote, weight
-        else:
-            second_w -= weight
-    if second_w > lead_w:  # strictly: a tie keeps the held label
-        lead, second, lead_w, second_w = second, lead, second_w, lead_w
-    if lead_w > MAX_WEIGHT:
-        lead_w, second_w = lead_w >> 1, second_w >> 1
-    return np.uint8(lead), np.uint8(lead_w), np.uint8(second), np.uint8(second_w)
+    for_leader = (vote > 0) & (vote == lead)
+    for_runner = (vote > 0) & ~for_leader & (vote == second)
+    other = (vote > 0) & ~for_leader & ~for_runner
+    replace = other & (weight >= second_w)
+    lead_w = lead_w + weight if for_leader else lead_w
+    runner_w = second_w - weight if other else second_w  # a third class wears the runner-up down,
+    runner_w = weight if replace else runner_w  # or takes its place
+    second_w = second_w + weight if for_runner else runner_w
+    second = vote if replace else second
+    swap = second_w > lead_w  # strictly: a tie keeps the held label
+    lead, second = (second, lead) if swap else (lead, second)
+    lead_w, second_w = (second_w, lead_w) if swap else (lead_w, second_w)
+    full = np.int32(lead_w > MAX_WEIGHT)
+    return np.uint8(lead), np.uint8(lead_w >> full), np.uint8(second), np.uint8(second_w >> full)

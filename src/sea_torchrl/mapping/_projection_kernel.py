@@ -20,6 +20,7 @@ from sea_torchrl.kernel_math import fma32
 from sea_torchrl.mapping._rays import frame_rays, view_tables
 from sea_torchrl.mapping._view_quality_kernel import view_quality_row
 from sea_torchrl.mapping.frame import CLASS_BITS, HEIGHT_LEVELS, FrameProjection
+from sea_torchrl.mapping.view_quality import QUALITY_BITS, QUALITY_LEVELS
 
 
 class _ProjectArrays(NamedTuple):
@@ -38,6 +39,9 @@ class _ProjectArrays(NamedTuple):
         near: float32 metres, the view quality's ``near_range``; 0 = no quality.
         left, up, ray: (w,), (h,), (h, w) float32, the pixels' ray slopes and lengths (``_rays.view_tables``).
         slope_col, slope_row: float32 slope change per pixel along columns and rows (1 / fx, 1 / fy).
+        rank: (n, h - first_row, w) work buffer, each pixel's rank: its key, or with quality
+            ``key << 8 | quality`` (int16 without quality, int32 with: numba compiles one loop for each).
+        scratch: (n, S * S) work buffer of ``rank``'s dtype, each env's window of ranks.
         cells: (n * (h - first_row) * w,) int64 out, the listed cells ``i * S * S + row * S + col``.
         keys: the same length, int16 out, each listed cell's key (its top-most point).
         quality: the same length uint8 out (empty when ``near`` is 0), each listed cell's view quality.
@@ -60,6 +64,8 @@ class _ProjectArrays(NamedTuple):
     ray: np.ndarray
     slope_col: np.float32
     slope_row: np.float32
+    rank: np.ndarray
+    scratch: np.ndarray
     cells: np.ndarray
     keys: np.ndarray
     quality: np.ndarray
@@ -77,21 +83,25 @@ def project_frame_kernel(
     keys = torch.empty(listed.shape, dtype=torch.int16)
     quality = torch.empty(0 if near_range is None else listed.shape[0], dtype=torch.uint8)
     left, up, ray = view_tables(camera)
+    rank = np.empty((n, h - rays.first_row, w), np.int16 if near_range is None else np.int32)
+    scratch = np.empty((n, rays.size * rays.size), rank.dtype)
     kernel_threads()
     count = _project_pixels(_ProjectArrays(
         depth[:, 0].to(torch.float32).contiguous().numpy(), semantic[:, 0].contiguous().numpy(),
         rays.first_row, rays.level_per_metre.numpy(), np.float32(rays.camera_level),
         np.float32(camera.max_depth), np.float32(rays.nudge), rays.start.numpy(), rays.step_col.numpy(),
         rays.step_row.numpy(), rays.size, np.float32(near_range or 0.0), left.numpy(), up.numpy(),
-        ray.numpy(), np.float32(1.0 / camera.fx), np.float32(1.0 / camera.fy), listed.numpy(), keys.numpy(),
-        quality.numpy(),
+        ray.numpy(), np.float32(1.0 / camera.fx), np.float32(1.0 / camera.fy), rank, scratch, listed.numpy(),
+        keys.numpy(), quality.numpy(),
     ))
     corner = rays.agent_cell - rays.size // 2
     return FrameProjection(cells=listed[:count], keys=keys[:count], corner=corner, size=rays.size,
                            quality=None if near_range is None else quality[:count])
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
+# error_model="numpy": the view quality's divisions (by numbers >= a positive floor) skip Python's
+# zero-division check, a branch per division.
+@numba.njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compiled; tested through its twin
     """List the window cells a frame observes and the key of each, as ``project_frame``'s torch ops do.
 
@@ -117,32 +127,34 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
     ray = arrays.ray
     slope_col = arrays.slope_col
     slope_row = arrays.slope_row
+    key = arrays.rank
+    scratch = arrays.scratch
     cells = arrays.cells
     keys = arrays.keys
     quality = arrays.quality
     n, h, w = depth.shape
-    rated = near > 0  # the cells' view quality wanted
+    # With the cells' view quality, a point ranks by key << QUALITY_BITS | quality: the maximum is the
+    # top-most point, and among the points of its key the best view.
+    rated = near > 0
+    shift = np.int32(QUALITY_BITS if rated else 0)
     rows = h - first_row
     pixels, window = rows * w, size * size
     zero, top = np.float32(0.0), np.float32(2 * HEIGHT_LEVELS)
-    # Per pixel: window cell and key, both 0 where dropped (no kept point reaches window cell 0), and
+    # Per pixel: window cell and rank, both 0 where dropped (no kept point reaches window cell 0), and
     # whether it is listed. The loops over image rows are branch-free so that the compiler vectorises them;
-    # only the scatter into the window and the compaction are scalar.
+    # only the scatter into the window and the compaction are scalar. The scratch window of ranks is
+    # cleared where a point lands.
     cell = np.empty((n, rows, w), np.int32)
-    key = np.empty((n, rows, w), np.int16)
     new = np.empty((n, rows, w), np.uint8)
     order = np.empty((n, pixels + 1), np.int32)  # each env's listed pixels (+1: a branch-free compaction)
-    scratch = np.empty((n, window), np.int16)  # each env's window of keys, cleared where a point lands
-    # With quality: each pixel's, and each env's window of the best quality among its top-most points.
-    pixel_quality = np.empty((n, rows if rated else 0, w), np.uint8)
-    best = np.empty((n, window if rated else 0), np.uint8)
+    pixel_quality = np.zeros((n, w), np.uint8)  # each env's current row of qualities (0 without)
     listed = np.zeros(n + 1, np.int64)  # then the offset of each env's part of the lists
     for i in numba.prange(n):
         col0, row0, gain_col, gain_row = start[i, 0], start[i, 1], step_col[i], step_row[i]
+        q_row = pixel_quality[i]
         for r in range(rows):
             if rated:
-                view_quality_row(depth[i], first_row + r, left, up, ray, slope_col, slope_row, near,
-                                 pixel_quality[i, r])
+                view_quality_row(depth[i], first_row + r, left, up, ray, slope_col, slope_row, near, q_row)
             gain = level_per_metre[r]
             d_row, s_row = depth[i, first_row + r], semantic[i, first_row + r]
             c_row, k_row = cell[i, r], key[i, r]
@@ -156,11 +168,7 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
                 col = np.int32(np.floor(fma32(dist, gain_col[c], col0)))
                 row = np.int32(np.floor(fma32(dist, gain_row[c], row0)))
                 c_row[c] = (row * size + col) * keep
-                k_row[c] = ((np.int16(level) << CLASS_BITS) + s_row[c]) * keep
-            if rated:
-                q_row = pixel_quality[i, r]
-                for c in range(w):
-                    q_row[c] = q_row[c] if k_row[c] > 0 else np.uint8(0)  # dropped points rank nothing
+                k_row[c] = ((((np.int32(level) << CLASS_BITS) + s_row[c]) << shift) | q_row[c]) * keep
         # The torch path's list: a kept pixel whose left or upper neighbour lies in the same cell is a repeat.
         for r in range(rows):
             here, above, k_row, n_row = cell[i, r], cell[i, max(r - 1, 0)], key[i, r], new[i, r]
@@ -180,13 +188,6 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
             mine[count] = p
             count += flat_new[p]
         listed[i + 1] = count
-        if rated:  # the best quality among each cell's top-most points
-            rating, flat_quality = best[i], pixel_quality[i].ravel()
-            for p in range(pixels):
-                rating[flat_cell[p]] = 0
-            for p in range(pixels):
-                k = flat_cell[p]
-                rating[k] = max(rating[k], flat_quality[p] * (flat_key[p] == win[k]))
     for i in range(n):
         listed[i + 1] += listed[i]
     for i in numba.prange(n):
@@ -194,9 +195,8 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
         for j in range(listed[i + 1] - o):
             k = flat_cell[mine[j]]
             cells[o + j] = i * window + k
-            keys[o + j] = win[k]
+            keys[o + j] = win[k] >> shift
         if rated:
-            rating = best[i]
             for j in range(listed[i + 1] - o):
-                quality[o + j] = rating[flat_cell[mine[j]]]
+                quality[o + j] = win[flat_cell[mine[j]]] & QUALITY_LEVELS
     return listed[n]

@@ -11,13 +11,14 @@ ops and the CPU kernel of :func:`~sea_torchrl.mapping.fusion.fuse_window`).
   weight, ``runner`` / ``runner_score`` the runner-up and its weight (:func:`vote_weight` per view).
 
 Every mode but ``last`` also counts the frames that saw each cell (``views``, saturating at 255). All of it
-is uint8, full-map sized: 2 bytes per cell for ``best_view``, 4 for ``votes``, in transform state, never in
-an observation.
+is uint8, full-map sized, the bytes of a cell side by side (a fusion reads and writes one cache line per
+cell, not one per map): 2 bytes per cell for ``best_view``, 4 for ``votes``, in transform state, never in an
+observation.
 
 Examples:
     >>> evidence = ViewEvidence.empty("votes", (2, 8, 8), torch.device("cpu"))
-    >>> [None if t is None else tuple(t.shape) for t in evidence]
-    [(2, 8, 8), (2, 8, 8), (2, 8, 8), (2, 8, 8)]
+    >>> tuple(evidence.data.shape), evidence.mode, tuple(evidence.runner.shape)
+    ((2, 8, 8, 4), 'votes', (2, 8, 8))
     >>> ViewEvidence.empty("best_view", (2, 8, 8), torch.device("cpu")).runner is None
     True
 """
@@ -32,6 +33,8 @@ import torch
 FUSION_MODES: tuple[str, ...] = ("last", "best_view", "votes")
 #: The mode ``SemanticMapping`` and ``mapping.fusion`` default to (docs/results.md, Evidence fusion).
 DEFAULT_FUSION = "votes"
+#: Bytes of evidence per cell of each mode but ``last``: views, score (and runner, runner_score).
+EVIDENCE_BYTES = {"best_view": 2, "votes": 4}
 
 #: The vote of a view of quality ``q`` (0..255) weighs ``1 + q >> VOTE_SHIFT``: 1 (grazing or far) to 16
 #: (head-on from ``near_range``), so that a near head-on view outweighs about four views from 5 m.
@@ -59,35 +62,52 @@ def vote_weight(quality: torch.Tensor) -> torch.Tensor:
 
 
 class ViewEvidence(NamedTuple):
-    """The per-cell evidence of :data:`FUSION_MODES` other than ``last``, one (N, H, W) uint8 map each,
-    updated in place by :func:`~sea_torchrl.mapping.fusion.fuse_window` beside the label map.
+    """The per-cell evidence of a :data:`FUSION_MODES` mode other than ``last``, updated in place by
+    :func:`~sea_torchrl.mapping.fusion.fuse_window` beside the label map.
 
     Attributes:
-        views: frames that saw the cell (any label), saturating at 255.
-        score: ``best_view``: the quality of the view whose label the cell holds (0 before any); ``votes``:
-            the vote weight of the held label.
-        runner: ``votes``: the runner-up class (0 = none); None for ``best_view``.
-        runner_score: ``votes``: the runner-up's vote weight, <= ``score``; None for ``best_view``.
+        data: (N, H, W, C) uint8, contiguous: per cell ``views, score`` (C = 2, ``best_view``) or ``views,
+            score, runner, runner_score`` (C = 4, ``votes``); read them through the properties.
     """
 
-    views: torch.Tensor
-    score: torch.Tensor
-    runner: torch.Tensor | None = None
-    runner_score: torch.Tensor | None = None
+    data: torch.Tensor
 
     @classmethod
     def empty(cls, fusion: str, shape: tuple[int, int, int], device: torch.device) -> ViewEvidence | None:
         """Zero evidence of mode ``fusion`` for (N, H, W) maps; None for ``last`` (it keeps none)."""
         if check_fusion(fusion) == "last":
             return None
-        count = 4 if fusion == "votes" else 2
-        return cls(*(torch.zeros(shape, dtype=torch.uint8, device=device) for _ in range(count)))
+        return cls(torch.zeros((*shape, EVIDENCE_BYTES[fusion]), dtype=torch.uint8, device=device))
+
+    @classmethod
+    def from_maps(cls, *maps: torch.Tensor) -> ViewEvidence:
+        """Evidence from its (N, H, W) uint8 maps in field order: ``views, score`` or ``views, score, runner,
+        runner_score``."""
+        return cls(torch.stack(maps, dim=-1).contiguous())
 
     @property
     def mode(self) -> str:
-        """``best_view`` or ``votes``, from the maps held."""
-        return "best_view" if self.runner is None else "votes"
+        """``best_view`` or ``votes``, from the bytes per cell."""
+        return "best_view" if self.data.shape[-1] == EVIDENCE_BYTES["best_view"] else "votes"
 
-    def maps(self) -> tuple[torch.Tensor, ...]:
-        """The maps held, in field order (to clear, gather or scatter them all)."""
-        return tuple(grid for grid in self if grid is not None)
+    @property
+    def views(self) -> torch.Tensor:
+        """(N, H, W) uint8 view: frames that saw the cell (any label), saturating at 255."""
+        return self.data[..., 0]
+
+    @property
+    def score(self) -> torch.Tensor:
+        """(N, H, W) uint8 view: ``best_view``: the quality of the view whose label the cell holds (0 before
+        any); ``votes``: the vote weight of the held label."""
+        return self.data[..., 1]
+
+    @property
+    def runner(self) -> torch.Tensor | None:
+        """(N, H, W) uint8 view: ``votes``: the runner-up class (0 = none); None for ``best_view``."""
+        return self.data[..., 2] if self.mode == "votes" else None
+
+    @property
+    def runner_score(self) -> torch.Tensor | None:
+        """(N, H, W) uint8 view: ``votes``: the runner-up's vote weight, <= ``score``; None for
+        ``best_view``."""
+        return self.data[..., 3] if self.mode == "votes" else None

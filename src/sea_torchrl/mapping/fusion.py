@@ -24,7 +24,7 @@ import torch
 
 from sea_torchrl.backend import check_backend, use_kernel
 from sea_torchrl.mapping._checks import check_cells
-from sea_torchrl.mapping.evidence import MAX_WEIGHT, ViewEvidence, vote_weight
+from sea_torchrl.mapping.evidence import EVIDENCE_BYTES, MAX_WEIGHT, ViewEvidence, vote_weight
 from sea_torchrl.mapping.frame import CLASS_MASK, OBSTACLE_KEY, FrameProjection, FusedCells
 
 
@@ -45,8 +45,8 @@ def fuse_window(
     - labels, without ``evidence`` (``fusion="last"``): a non-void frame label overwrites the stored one;
       a void label (seen, but class unknown to the segmenter) keeps the stored class.
     - labels, with ``evidence`` (:mod:`~sea_torchrl.mapping.evidence`), by ``frame.quality``:
-      ``best_view`` (``evidence.runner`` is None): a non-void label whose quality is at least the held
-      one's (``evidence.score``) replaces the label and its quality; ``votes``: a non-void label adds its
+      ``best_view``: a non-void label whose quality is at least the held one's (``evidence.score``)
+      replaces the label and its quality; ``votes``: a non-void label adds its
       :func:`~sea_torchrl.mapping.evidence.vote_weight` to its class if that is the held or the runner-up
       one; another class takes the runner-up's place if it weighs at least as much, else lowers the
       runner-up's weight by its own; the runner-up becomes the label when it weighs strictly more; weights
@@ -72,8 +72,8 @@ def fuse_window(
             :class:`~sea_torchrl.mapping.frame.FusedCells`; it needs ``frame.cells`` in env order, as
             :func:`~sea_torchrl.mapping.projection.project_frame` lists them).
         evidence: None (``last``), or the :class:`~sea_torchrl.mapping.evidence.ViewEvidence` of the full
-            maps, (N, H, W) uint8 each, contiguous, updated in place; it needs ``frame.quality``
-            (``project_frame(..., near_range=...)``).
+            maps, (N, H, W, C) uint8, contiguous, updated in place (its mode from C); it needs
+            ``frame.quality`` (``project_frame(..., near_range=...)``).
 
     Examples:
         >>> labels = torch.zeros(1, 4, 4, dtype=torch.uint8)
@@ -120,38 +120,36 @@ def _fuse_window_torch(
     if evidence is None:
         after = before * (label == 0) + label  # void keeps the class
     else:
-        views = evidence.views.view(-1)
-        seen = views.take(target)
-        if evidence.runner is None:
-            after = _best_view(evidence, target, label, quality, before)
+        flat = evidence.data.view(-1, evidence.data.shape[-1])
+        held = flat.index_select(0, target)  # (K', C) the cells' evidence before
+        seen = held[:, 0]
+        if evidence.mode == "best_view":
+            after, score = _best_view(label, quality, before, held[:, 1])
+            rows = (seen + (seen < 255), score)
         else:
-            after = _votes(evidence, target, label, quality, before)
-        views.put_(target, seen + (seen < 255))  # saturating
+            after, *weights = _votes(label, quality, before, held[:, 1], held[:, 2], held[:, 3])
+            rows = (seen + (seen < 255), *weights)
+        flat.index_copy_(0, target, torch.stack(rows, dim=1))  # views saturate at 255
     full_labels.put_(target, after)
     return FusedCells(target=target, before=before, after=after)
 
 
 def _best_view(
-    evidence: ViewEvidence, target: torch.Tensor, label: torch.Tensor, quality: torch.Tensor,
-    before: torch.Tensor,
-) -> torch.Tensor:
-    """``best_view`` on the listed cells: the labels after, (K',) uint8; ``evidence.score`` updated."""
-    score = evidence.score.view(-1)
-    held = score.take(target)
+    label: torch.Tensor, quality: torch.Tensor, before: torch.Tensor, held: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``best_view`` of (K',) listings: their labels and held qualities after, uint8 each."""
     better = (label > 0) & (quality >= held)  # at least as good: ties go to the newest view
-    score.put_(target, torch.where(better, quality, held))
-    return torch.where(better, label, before)
+    return torch.where(better, label, before), torch.where(better, quality, held)
 
 
 def _votes(
-    evidence: ViewEvidence, target: torch.Tensor, label: torch.Tensor, quality: torch.Tensor,
-    before: torch.Tensor,
-) -> torch.Tensor:
-    """``votes`` on the listed cells: the labels after, (K',) uint8; the evidence's weights updated."""
-    grids = [grid.view(-1) for grid in (evidence.score, evidence.runner, evidence.runner_score)]
-    leader, runner = before.to(torch.int32), grids[1].take(target).to(torch.int32)
-    lead_weight = grids[0].take(target).to(torch.int32)
-    runner_weight = grids[2].take(target).to(torch.int32)
+    label: torch.Tensor, quality: torch.Tensor, leader: torch.Tensor, lead_weight: torch.Tensor,
+    runner: torch.Tensor, runner_weight: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``votes`` of (K',) listings: leader, its weight, runner-up, its weight after, uint8 each."""
+    leader, lead_weight, runner, runner_weight = (
+        t.to(torch.int32) for t in (leader, lead_weight, runner, runner_weight)
+    )
     vote, weight = label.to(torch.int32), vote_weight(quality)
     for_leader = (vote > 0) & (vote == leader)
     for_runner = (vote > 0) & ~for_leader & (vote == runner)
@@ -167,11 +165,8 @@ def _votes(
     leader, runner = torch.where(swap, runner, leader), torch.where(swap, leader, runner)
     lead_weight, runner_weight = (torch.where(swap, runner_weight, lead_weight),
                                   torch.where(swap, lead_weight, runner_weight))
-    full = lead_weight > MAX_WEIGHT
-    lead_weight, runner_weight = lead_weight >> full.int(), runner_weight >> full.int()
-    for grid, value in zip(grids, (lead_weight, runner, runner_weight), strict=True):
-        grid.put_(target, value.to(torch.uint8))
-    return leader.to(torch.uint8)
+    full = (lead_weight > MAX_WEIGHT).to(torch.int32)
+    return tuple(t.to(torch.uint8) for t in (leader, lead_weight >> full, runner, runner_weight >> full))
 
 
 def _fuse_targets(
@@ -200,21 +195,27 @@ def _fuse_targets(
 
 
 def _check_evidence(evidence: ViewEvidence, labels: torch.Tensor, frame: FrameProjection) -> None:
-    if not isinstance(evidence, ViewEvidence) or (evidence.runner is None) != (evidence.runner_score is None):
-        raise TypeError(f"evidence must be a ViewEvidence with both or neither runner maps; got {evidence!r}")
-    for name, grid in zip(ViewEvidence._fields, evidence, strict=True):
-        if grid is not None and (grid.shape != labels.shape or grid.dtype != torch.uint8
-                                 or not grid.is_contiguous() or grid.device != labels.device):
-            raise ValueError(
-                f"evidence.{name} must be contiguous {tuple(labels.shape)} uint8 on {labels.device}, as "
-                f"full_labels; got {tuple(grid.shape)} {grid.dtype} on {grid.device}"
-            )
+    data = getattr(evidence, "data", None)
+    shapes = [(*labels.shape, c) for c in EVIDENCE_BYTES.values()]
+    if not (isinstance(evidence, ViewEvidence) and isinstance(data, torch.Tensor)
+            and tuple(data.shape) in shapes and data.dtype == torch.uint8 and data.is_contiguous()
+            and data.device == labels.device):
+        raise ValueError(
+            f"evidence.data must be contiguous uint8 of shape {' or '.join(map(str, shapes))} on "
+            f"{labels.device}, as full_labels; got {_describe(data)}"
+        )
     quality = frame.quality
     if quality is None or quality.shape != frame.cells.shape or quality.dtype != torch.uint8:
         raise ValueError(
             "evidence fusion ranks views by frame.quality, (K,) uint8: project the frame with near_range; "
             f"got {None if quality is None else (tuple(quality.shape), quality.dtype)}"
         )
+
+
+def _describe(value: object) -> str:
+    if isinstance(value, torch.Tensor):
+        return f"{tuple(value.shape)} {value.dtype} on {value.device}"
+    return type(value).__name__
 
 
 def _check_full_maps(

@@ -43,7 +43,7 @@ from sea_torchrl.camera import Camera, pixel_ray_slopes
 from sea_torchrl.mapping._checks import check_classes, check_depth, check_float, check_resolution
 from sea_torchrl.mapping._rays import frame_rays, window_half
 from sea_torchrl.mapping.frame import CLASS_BITS, HEIGHT_LEVELS, MAX_WINDOW_CELLS, FrameProjection
-from sea_torchrl.mapping.view_quality import check_near_range, view_quality
+from sea_torchrl.mapping.view_quality import QUALITY_BITS, QUALITY_LEVELS, check_near_range, view_quality
 
 
 @dataclass
@@ -278,11 +278,13 @@ def _project_frame_torch(
     level = torch.addcmul(torch.full((), rays.camera_level, device=device), depth, level_per_metre)
     keep = (depth > 0).logical_and_(depth <= camera.max_depth)  # False for NaN
     keep.logical_and_(level < 2 * HEIGHT_LEVELS)
-    if quality is not None:
-        quality.mul_(keep)  # dropped points rank nothing
     # Floor-band points more than HEIGHT_LEVELS - 1 levels below obstacle_low (0.38 m below the floor by
     # default) share level 1; level 0 is left for "no point".
     key = level.clamp_(min=1.0).to(torch.int16).mul_(1 << CLASS_BITS).add_(semantic).mul_(keep)
+    if quality is not None:
+        # Ranked by key << 8 | quality: the maximum is the top-most point, and among the points of its key
+        # (the same level and class) the best view.
+        key = key.to(torch.int32).mul_(1 << QUALITY_BITS).add_(quality).mul_(keep)
     start = rays.start.view(n, 2, 1, 1, 1)
     step_col, step_row = rays.step_col.view(n, 1, 1, w), rays.step_row.view(n, 1, 1, w)
     # Dropped points are moved to the camera centre, so that their cell index stays a number (fmin maps NaN
@@ -310,15 +312,12 @@ def _project_frame_torch(
     cells = flat.take(single.view(-1).nonzero().squeeze(1))
     # Kept points land in listed cells only (dropped ones in cell (0, 0), never read): clearing those, not
     # the whole scratch window (7.8 M cells at N = 64), is enough for the maximum.
-    scratch = torch.empty(n * size * size, dtype=torch.int16, device=device)
+    scratch = torch.empty(n * size * size, dtype=key.dtype, device=device)
     scratch.index_fill_(0, cells, 0)
     scratch.scatter_reduce_(0, flat, key.view(-1), reduce="amax")
-    if quality is not None:
-        # The quality of the pixels that hold their cell's top-most key, the best of them per cell.
-        winner = scratch.take(flat) == key.view(-1)
-        best = torch.empty(n * size * size, dtype=torch.uint8, device=device)
-        best.index_fill_(0, cells, 0)
-        best.scatter_reduce_(0, flat, quality.view(-1).mul_(winner), reduce="amax")
-        quality = best.take(cells)
+    ranks = scratch.take(cells)
     corner = rays.agent_cell - size // 2
-    return FrameProjection(cells=cells, keys=scratch.take(cells), corner=corner, size=size, quality=quality)
+    if quality is None:
+        return FrameProjection(cells=cells, keys=ranks, corner=corner, size=size)
+    keys, quality = (ranks >> QUALITY_BITS).to(torch.int16), (ranks & QUALITY_LEVELS).to(torch.uint8)
+    return FrameProjection(cells=cells, keys=keys, corner=corner, size=size, quality=quality)

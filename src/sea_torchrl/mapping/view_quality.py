@@ -28,6 +28,8 @@ from sea_torchrl.camera import Camera, view_geometry
 
 #: The largest stored quality: a head-on view from ``near_range`` or closer.
 QUALITY_LEVELS = 255
+#: Bits of a quality: the projection ranks a point by ``key << QUALITY_BITS | quality``.
+QUALITY_BITS = 8
 #: Default ``near_range``, metres: about the nearest floor the default camera sees (its blind distance, 0.9 m
 #: for 0.88 m height and a 79 degree field of view), so floor views rank by range and incidence throughout.
 NEAR_RANGE = 1.0

@@ -41,7 +41,7 @@ class MapState:
         visited: (N, F, F) bool, cells the agent stood on.
         origin: (N, 2) float32, world ``x, y`` metres of map cell (0, 0)'s corner; a whole number of cells, so
             scene grids (corner at world 0, 0) and the map align cell for cell.
-        evidence: the per-cell evidence of the fusion mode, (N, F, F) uint8 maps
+        evidence: the per-cell evidence of the fusion mode, (N, F, F, C) uint8
             (:class:`~sea_torchrl.mapping.evidence.ViewEvidence`); None for ``fusion="last"``.
     """
 
@@ -68,7 +68,7 @@ class MapState:
 
     def grids(self) -> tuple[torch.Tensor, ...]:
         """The labels, obstacle, explored maps and the evidence maps, the ones a fusion writes."""
-        return (self.labels, self.obstacle, self.explored, *(self.evidence.maps() if self.evidence else ()))
+        return (self.labels, self.obstacle, self.explored, *((self.evidence.data,) if self.evidence else ()))
 
     def clear(self, envs: torch.Tensor | None) -> None:
         """Empty the maps of ``envs`` (all when None)."""
@@ -202,7 +202,7 @@ class SemanticMapping(EnvTransform):
         else:
             # Fusion works on contiguous maps: gather the reset envs' maps, fuse, scatter back.
             grids = [grid[envs] for grid in s.grids()]
-            evidence = ViewEvidence(*grids[3:]) if s.evidence else None
+            evidence = ViewEvidence(grids[3]) if s.evidence else None
             fuse_window(*grids[:3], frame, self.backend, evidence)
             for full, part in zip(s.grids(), grids, strict=True):
                 full[envs] = part
