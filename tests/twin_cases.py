@@ -117,9 +117,11 @@ def _viewpoint_noise(seed: int):
     """Viewpoint noise on odd-sized frames (21 x 37: partial blobs at both edges) of tilted planes with
     steps, holes (no reading) and far readings, random labels with a void patch, random frame keys; by seed
     misreads (off every 4th), blob size 5, 16 or 1, the bleed threshold 77, 256, 1 or 0, missing pixels
-    (off every 3rd), depth noise (off every 5th) with or without a range cut."""
+    (off every 3rd), depth noise (off every 5th) with or without a range cut, the persistent world field
+    off, at 0.7 or alone (patches of 0.25, 0.1 or 0.4 m, poses about the origin)."""
     from sea_torchrl.camera import Camera  # noqa: PLC0415
     from sea_torchrl.categories import NUM_CLASSES  # noqa: PLC0415
+    from sea_torchrl.sim._viewpoint_noise import world_frames  # noqa: PLC0415
     from sea_torchrl.sim.segmentation import SegmentationNoise  # noqa: PLC0415
 
     g = torch.Generator().manual_seed(seed)
@@ -139,9 +141,13 @@ def _viewpoint_noise(seed: int):
     noise = SegmentationNoise(misread_near=misread[0], misread_far=misread[1], misread_grazing=misread[2],
                               blob_size=(5, 16, 1)[seed % 3], boundary_prob=(0.3, 1.0, 0.002, 0.0)[seed % 4],
                               missing_prob=0.0 if seed % 3 == 2 else 0.1,
-                              depth_noise_far=0.0 if seed % 5 == 4 else 0.05)
+                              depth_noise_far=0.0 if seed % 5 == 4 else 0.05,
+                              persistence=(0.0, 0.7, 1.0)[seed % 3], patch_size=(0.25, 0.1, 0.4)[seed % 3])
     knobs = noise.viewpoint_knobs(max_depth=(None, 5.0)[seed % 2])
-    return (depth[:, None], semantic, camera, keys, knobs), {}, returned
+    # Poses around the origin (negative world patches too), headings anywhere.
+    pose = (torch.rand(n, 3, generator=g) - 0.5) * torch.tensor([6.0, 6.0, 12.0])
+    world = world_frames(torch.randint(-(2**62), 2**62, (n,), generator=g), pose)
+    return (depth[:, None], semantic, camera, keys, knobs, world), {}, returned
 
 
 CASES["sim.viewpoint_noise"] = _viewpoint_noise

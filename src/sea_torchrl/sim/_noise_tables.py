@@ -67,6 +67,9 @@ SHIFTS = (30, 27, 31)
 
 #: Streams of a frame: each is keyed by ``hash(frame key, stream)`` and counted by grid node or pixel.
 STREAM_FIELD, STREAM_CLASS, STREAM_PIXEL, STREAM_SIDE = 0, 1, 2, 3
+#: Streams of an episode (the world-anchored part of the field, the same in every frame): keyed by
+#: ``hash(mix(episode seed), stream)`` and counted by world patch (:class:`WorldFrames`).
+STREAM_WORLD_FIELD, STREAM_WORLD_CLASS = 4, 5
 
 #: Bits of a pixel's word: [52, 64) its depth noise's normal, [28, 52) its missing draw, [0, 8) its bleed
 #: byte. Bits of a grid node's class word: [40, 64) the look-alike draw, [0, 16) which class.
@@ -133,7 +136,9 @@ class ViewpointKnobs(NamedTuple):
 
     A pixel's label is misread where the smooth standard-normal field is below
     ``z_near + slope_range * (range - NEAR_M) + slope_oblique * (1 - cos)`` (float32 arithmetic in that
-    order): the probit of the misread probability.
+    order): the probit of the misread probability. The field is the frame's blob field, or, with
+    ``world_weight > 0``, ``world_weight * (normal of the pixel's world patch) + frame_weight * (blob
+    field)``: a standard normal whose world part is the same in every view of the patch.
     """
 
     misread: bool  # misreads on
@@ -146,3 +151,18 @@ class ViewpointKnobs(NamedTuple):
     missing_max: int  # a pixel is left void where its 24-bit draw is below this
     depth_scale: float  # relative depth noise sd per metre of range (a float32 value; 0 = exact depth)
     max_depth: float  # noisy depths past it read 0, metres (inf: no cut)
+    world_weight: float  # sqrt(persistence): the world patch normal's weight (float32; 0 = off)
+    frame_weight: float  # sqrt(1 - persistence): weight of the frame's blob field (a float32 value)
+    patch_inv: float  # 1 / the world patch's side, per metre (a float32 value)
+
+
+class WorldFrames(NamedTuple):
+    """Where each frame was taken, for the world-anchored part of the viewpoint model's field.
+
+    A pixel's world patch is ``(floor(x * patch_inv), floor(y * patch_inv))`` of the world point its
+    exact depth hits, ``x = (px + cos * forward) - sin * (forward * left)`` and
+    ``y = (py + sin * forward) + cos * (forward * left)`` in float32 (``camera_to_world``'s order).
+    """
+
+    pose: torch.Tensor  # (n, 4) float32: the camera's x, y (metres), cos and sin of its heading
+    keys: torch.Tensor  # (n, 2) int64: the episode's world-field and world-class keys

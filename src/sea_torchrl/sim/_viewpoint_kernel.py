@@ -38,6 +38,7 @@ from sea_torchrl.sim._noise_tables import (
     STREAM_PIXEL,
     STREAM_SIDE,
     ViewpointKnobs,
+    WorldFrames,
     blob_weights,
 )
 from sea_torchrl.sim._segmentation_kernel import bleed_frame
@@ -68,6 +69,8 @@ class _ViewArrays(NamedTuple):
     normals: np.ndarray  # (4096,) float32 NORMAL_QUANTILES
     similar: np.ndarray  # (41, G) int64 SIMILAR_TABLE
     similar_count: np.ndarray  # (41,) int64 SIMILAR_COUNT
+    world_pose: np.ndarray  # (n, 4) float32 WorldFrames.pose (zeros when the field is not persistent)
+    world_keys: np.ndarray  # (n, 2) uint64 WorldFrames.keys
     depth_out: np.ndarray  # (n, h, w) float32, written where depth noise is on
     labels_out: np.ndarray  # (n, h, w) uint8, written
 
@@ -90,10 +93,14 @@ class _ViewScalars(NamedTuple):
     step_row: np.float32  # 1 / fy
     row_nodes: np.int64
     col_nodes: np.int64
+    world_weight: np.float32  # 0: the field is the frame's alone
+    frame_weight: np.float32
+    patch_inv: np.float32
 
 
 def viewpoint_noise_kernel(
-    depth: torch.Tensor, semantic: torch.Tensor, camera: Camera, keys: torch.Tensor, knobs: ViewpointKnobs
+    depth: torch.Tensor, semantic: torch.Tensor, camera: Camera, keys: torch.Tensor, knobs: ViewpointKnobs,
+    world: WorldFrames | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Noisy ``(depth, semantic)`` of exact CPU frames: the same arguments and numbers as
     ``_viewpoint_noise.viewpoint_noise_torch``."""
@@ -106,11 +113,17 @@ def viewpoint_noise_kernel(
     slope_col, slope_row, ray = _camera_tables(dataclasses.astuple(camera))
     depth_out = torch.empty_like(depth) if use_depth else depth
     labels_out = torch.empty_like(semantic)
+    persistent = knobs.misread and knobs.world_weight > 0
+    if persistent:
+        world_pose = world.pose.contiguous().numpy()
+        world_keys = world.keys.contiguous().numpy().view(np.uint64)
+    else:
+        world_pose, world_keys = np.zeros((n, 4), np.float32), np.zeros((n, 2), np.uint64)
     arrays = _ViewArrays(
         depth[:, 0].contiguous().numpy(), semantic.contiguous().numpy(), keys.numpy().view(np.uint64),
         slope_col, slope_row, ray, cols.first, cols.before, cols.after, cols.nearest,
         rows.first, rows.before, rows.after, rows.nearest, NORMAL_QUANTILES, _SIMILAR, _SIMILAR_COUNT,
-        depth_out[:, 0].numpy(), labels_out.numpy(),
+        world_pose, world_keys, depth_out[:, 0].numpy(), labels_out.numpy(),
     )
     f32 = np.float32
     scalars = _ViewScalars(
@@ -118,6 +131,7 @@ def viewpoint_noise_kernel(
         np.int64(knobs.lookalike_max), use_bleed, np.uint8(max(knobs.bleed_threshold, 1) - 1),
         np.int64(knobs.missing_max), f32(knobs.depth_scale), f32(knobs.max_depth), f32(1.0 / camera.fx),
         f32(1.0 / camera.fy), np.int64(rows.nodes), np.int64(cols.nodes),
+        f32(knobs.world_weight if persistent else 0.0), f32(knobs.frame_weight), f32(knobs.patch_inv),
     )
     kernel_threads()
     _noisy_frames(arrays, scalars)
@@ -174,17 +188,21 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
     :class:`_ViewScalars` ``s``."""
     # Unpacked first: numba 0.68 drops stores into a tuple's array field (a.x[i] = v) inside prange.
     (depths, semantic, keys, slope_col, slope_row, ray, col_first, col_before, col_after, col_nearest,
-     row_first, row_before, row_after, row_nearest, normals, similar, similar_count, depth_out,
-     labels_out) = a
+     row_first, row_before, row_after, row_nearest, normals, similar, similar_count, world_pose,
+     world_keys, depth_out, labels_out) = a
     (misread, z_near, slope_range, slope_oblique, lookalike_max, use_bleed, coin_max, missing_max,
-     depth_scale, max_depth, step_col, step_row, row_nodes, col_nodes) = s
+     depth_scale, max_depth, step_col, step_row, row_nodes, col_nodes, world_weight, frame_weight,
+     patch_inv) = s
     n, h, w = semantic.shape
     one, zero = np.float32(1.0), np.float32(0.0)
     use_depth = depth_scale > zero
     use_pixels = use_bleed or missing_max > 0 or use_depth
     geometry = misread or use_depth
+    persistent = world_weight > zero
     for i in numba.prange(n):
         key = keys[i]
+        px, py, cs, sn = world_pose[i, 0], world_pose[i, 1], world_pose[i, 2], world_pose[i, 3]
+        world_field_key, world_class_key = world_keys[i, 0], world_keys[i, 1]
         depth, labels, out = depths[i], semantic[i], labels_out[i].ravel()
         along = np.empty((row_nodes, w), np.float32)
         words = np.empty((row_nodes, col_nodes), np.uint64)
@@ -223,11 +241,18 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
                 label = labels[r, c]
                 if misread and label > 0:
                     field = along[i0, c] * wb + along[i1, c] * wa
+                    class_word = words[node_row, col_nearest[c]]
+                    if persistent:  # the world patch the ray hits (WorldFrames), camera_to_world's order
+                        lateral = z * slope_col[c]
+                        ix = np.int64(np.floor(((px + cs * z) - sn * lateral) * patch_inv))
+                        iy = np.int64(np.floor(((py + sn * z) + cs * lateral) * patch_inv))
+                        patch = _hash(_hash(world_field_key, ix), iy)
+                        field = normals[patch >> _U(NORMAL_SHIFT)] * world_weight + field * frame_weight
+                        class_word = _hash(_hash(world_class_key, ix), iy)
                     threshold = ((distance - np.float32(NEAR_M)) * slope_range + z_near) + (
                         (one - cos) * slope_oblique)
                     if field < threshold:
-                        label = _wrong_class(label, words[node_row, col_nearest[c]], similar, similar_count,
-                                             lookalike_max)
+                        label = _wrong_class(label, class_word, similar, similar_count, lookalike_max)
                 k = r * w + c
                 first[k] = label
                 if use_pixels:

@@ -6,11 +6,12 @@ the frame's key (:func:`frame_keys`, from the episode seed and the step) and a c
 noise does not depend on the other frames of its batch. In order:
 
 1. *misread*: the smooth standard-normal field of :func:`blob_field` (independent normals on a grid of
-   nodes ``blob`` pixels apart, interpolated bilinearly with normalised weights) is below the probit of
+   nodes ``blob`` pixels apart, interpolated bilinearly with normalised weights), mixed with the normal of
+   the pixel's world patch where the model is persistent (:func:`world_patches`), is below the probit of
    the pixel's misread probability, which rises with range and obliquity (:func:`misread_threshold`, from
    :func:`sea_torchrl.camera.view_geometry` of the exact depth): the pixel (if labelled) takes its nearest
-   node's wrong class (:func:`wrong_classes`), a look-alike of its own class with probability
-   ``lookalike_max / 2**24`` where it has one, else any other class;
+   node's wrong class (:func:`wrong_classes`; its world patch's where persistent), a look-alike of its own
+   class with probability ``lookalike_max / 2**24`` where it has one, else any other class;
 2. *bleed*: a pixel takes its neighbour's label on the frame's side where its byte is below the threshold;
 3. *missing*: a pixel is left void where its 24-bit draw is below ``missing_max``;
 4. *depth*: ``depth * max(0, 1 + depth_scale * range * eps)``, eps standard normal; past ``max_depth``, 0.
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import torch
 
-from sea_torchrl.camera import Camera, view_geometry
+from sea_torchrl.camera import Camera, pixel_ray_slopes, view_geometry
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.sim._noise_tables import (
     GOLDEN,
@@ -41,7 +42,10 @@ from sea_torchrl.sim._noise_tables import (
     STREAM_FIELD,
     STREAM_PIXEL,
     STREAM_SIDE,
+    STREAM_WORLD_CLASS,
+    STREAM_WORLD_FIELD,
     ViewpointKnobs,
+    WorldFrames,
     blob_weights,
 )
 
@@ -69,8 +73,19 @@ def frame_keys(episode_seed: torch.Tensor, step: torch.Tensor) -> torch.Tensor:
     return counter_hash(mix(episode_seed), step)
 
 
+def world_frames(episode_seed: torch.Tensor, pose: torch.Tensor) -> WorldFrames:
+    """The :class:`WorldFrames` of frames taken at ``pose`` (n, 3) ``(x, y, theta)`` (metres, radians) in
+    the episodes of ``episode_seed`` (n,) int64: the world keys depend on the episode only."""
+    pose = pose.to(torch.float32)
+    episode = mix(episode_seed)
+    keys = torch.stack([counter_hash(episode, s) for s in (STREAM_WORLD_FIELD, STREAM_WORLD_CLASS)], 1)
+    terms = torch.stack((pose[:, 0], pose[:, 1], torch.cos(pose[:, 2]), torch.sin(pose[:, 2])), 1)
+    return WorldFrames(terms, keys)
+
+
 def viewpoint_noise_torch(
-    depth: torch.Tensor, semantic: torch.Tensor, camera: Camera, keys: torch.Tensor, knobs: ViewpointKnobs
+    depth: torch.Tensor, semantic: torch.Tensor, camera: Camera, keys: torch.Tensor, knobs: ViewpointKnobs,
+    world: WorldFrames | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Noisy ``(depth, semantic)`` of exact frames (see the module docstring).
 
@@ -80,6 +95,7 @@ def viewpoint_noise_torch(
         camera: the intrinsics of the frames.
         keys: (n,) int64 frame keys (:func:`frame_keys`).
         knobs: the model's knobs.
+        world: where the frames were taken (:func:`world_frames`); read where ``knobs.world_weight > 0``.
 
     Returns:
         ``(depth, semantic)``: new tensors where a stage changes them, the inputs otherwise.
@@ -89,8 +105,14 @@ def viewpoint_noise_torch(
     need_geometry = knobs.misread or knobs.depth_scale > 0
     distance, cos = view_geometry(depth, camera) if need_geometry else (None, None)
     if knobs.misread:
-        wrong = blob_field(keys, h, w, knobs.blob) < misread_threshold(distance, cos, knobs)
-        wrong_class = wrong_classes(semantic, keys, knobs.blob, knobs.lookalike_max)
+        field = blob_field(keys, h, w, knobs.blob)
+        if knobs.world_weight > 0:
+            normal, words = world_patches(depth, camera, world, knobs.patch_inv)
+            field = normal.mul_(knobs.world_weight).add_(field * knobs.frame_weight)
+            wrong_class = wrong_class_rule(semantic.long(), words, knobs.lookalike_max)
+        else:
+            wrong_class = wrong_classes(semantic, keys, knobs.blob, knobs.lookalike_max)
+        wrong = field < misread_threshold(distance, cos, knobs)
         labels = torch.where(wrong & (semantic > 0), wrong_class, semantic)
     if knobs.bleed_threshold == 0 and knobs.missing_max == 0 and knobs.depth_scale == 0:
         return depth, labels
@@ -125,6 +147,25 @@ def blob_field(keys: torch.Tensor, h: int, w: int, blob: int) -> torch.Tensor:
     return along[:, first] * before[:, None] + along[:, first + 1] * after[:, None]
 
 
+def world_patches(
+    depth: torch.Tensor, camera: Camera, world: WorldFrames, patch_inv: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The standard normal (n, h, w) float32 and the class word (n, h, w) int64 of the world patch each
+    pixel's exact depth hits (:class:`WorldFrames`): the same numbers in every frame of the episode that
+    sees the patch, whatever the pose."""
+    left, _ = pixel_ray_slopes(camera, device=depth.device)
+    forward = depth[:, 0]
+    lateral = forward * left
+    px, py, cos, sin = (t[:, None, None] for t in world.pose.unbind(1))
+    x = (px + cos * forward) - sin * lateral
+    y = (py + sin * forward) + cos * lateral
+    ix, iy = (torch.floor(v * patch_inv).to(torch.int64) for v in (x, y))
+    field_key, class_key = (k[:, None, None] for k in world.keys.unbind(1))
+    words = counter_hash(counter_hash(field_key, ix), iy)
+    normal = NORMAL_QUANTILES_TORCH.to(depth.device)[(words >> NORMAL_SHIFT) & 0xFFF]
+    return normal, counter_hash(counter_hash(class_key, ix), iy)
+
+
 def misread_threshold(distance: torch.Tensor, cos: torch.Tensor, knobs: ViewpointKnobs) -> torch.Tensor:
     """(n, h, w) float32 probit of each pixel's misread probability from its range (metres) and the
     cosine of its incidence (``view_geometry``)."""
@@ -143,16 +184,22 @@ def wrong_classes(semantic: torch.Tensor, keys: torch.Tensor, blob: int, lookali
     class_keys = counter_hash(keys, STREAM_CLASS)[:, None, None]
     words = counter_hash(class_keys, torch.arange(nodes, device=dev)[:, None])  # (n, nodes, 1)
     # Each node's wrong class for each true class (n, nodes, 41), then one lookup per pixel.
-    label = torch.arange(NUM_CLASSES, device=dev)
-    table, count = SIMILAR_TABLE.to(dev), SIMILAR_COUNT.to(dev)
+    per_node = wrong_class_rule(torch.arange(NUM_CLASSES, device=dev), words, lookalike_max).view(-1)
+    nearest = torch.tensor(rows.nearest[:, None] * cols.nodes + cols.nearest, device=dev)  # (h, w)
+    frame = torch.arange(n, device=dev)[:, None, None] * nodes
+    return per_node[(nearest + frame) * NUM_CLASSES + semantic.long()]
+
+
+def wrong_class_rule(label: torch.Tensor, words: torch.Tensor, lookalike_max: int) -> torch.Tensor:
+    """uint8 class that a misread of class ``label`` (int64, 1..40) takes under the random ``words`` (int64;
+    the two broadcast): a look-alike (:data:`SIMILAR_TABLE`) where the word's 24 look-alike bits are below
+    ``lookalike_max`` and the class has one, else one of the 39 other classes 1..40."""
+    table, count = SIMILAR_TABLE.to(label.device), SIMILAR_COUNT.to(label.device)[label]
     pick = words & 0xFFFF
     lookalike = table.view(-1)[label * table.shape[1] + ((pick * count) >> 16)]
     other = (label + ((pick * (NUM_CLASSES - 2)) >> 16)) % (NUM_CLASSES - 1) + 1
     look = (((words >> LOOKALIKE_SHIFT) & 0xFFFFFF) < lookalike_max) & (count > 0)
-    per_node = torch.where(look, lookalike, other).to(torch.uint8).view(-1)
-    nearest = torch.tensor(rows.nearest[:, None] * cols.nodes + cols.nearest, device=dev)  # (h, w)
-    frame = torch.arange(n, device=dev)[:, None, None] * nodes
-    return per_node[(nearest + frame) * NUM_CLASSES + semantic.long()]
+    return torch.where(look, lookalike, other).to(torch.uint8)
 
 
 def bleed_labels(

@@ -233,7 +233,8 @@ class IndoorExplorationEnv(EnvBase):
         return corrupt_observation(depth, semantic, self.noise, self._noise_rng,
                                    max_depth=self.camera.max_depth, backend=self.backend,
                                    mt_kernel=self.mt_kernel, camera=self.camera,
-                                   episode_seed=self.episode_seed[idx], step=self.step_count[idx])
+                                   episode_seed=self.episode_seed[idx], step=self.step_count[idx],
+                                   pose=self.pose[idx])
 
     def _reset_entry(self, tensordict: TensorDictBase | None, key: str, shape: tuple[int, ...],
                      dtype: torch.dtype, envs: torch.Tensor) -> torch.Tensor | None:

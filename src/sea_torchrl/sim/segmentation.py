@@ -59,7 +59,7 @@ from sea_torchrl.sim._noise_tables import (
     ViewpointKnobs,
 )
 from sea_torchrl.sim._uniform_noise import bernoulli_positions, corrupt_uniform, random_words
-from sea_torchrl.sim._viewpoint_noise import frame_keys, viewpoint_noise_torch
+from sea_torchrl.sim._viewpoint_noise import frame_keys, viewpoint_noise_torch, world_frames
 
 #: The noise models of :class:`SegmentationNoise`.
 NOISE_MODELS: tuple[str, ...] = ("viewpoint", "uniform")
@@ -73,6 +73,7 @@ MODEL_KNOBS: dict[str, tuple[str, ...]] = {
                 "region_prob"),
 }
 _SIZES = ("blob_size", "region_size")  # int knobs, pixels
+_LENGTHS = ("patch_size",)  # float knobs, metres, > 0
 _MISREAD = ("misread_near", "misread_far", "misread_grazing")
 _UNBOUNDED = ("depth_noise_far", "depth_noise_std")  # relative standard deviations, >= 0
 
@@ -99,6 +100,13 @@ class SegmentationNoise:
         lookalike_prob: viewpoint: probability that a misread blob takes a look-alike of its true class
             (:data:`SIMILAR_CLASS_GROUPS`) where the class has one, in [0, 1]; otherwise, and for classes
             with none, one of the 39 other classes, uniformly. Void pixels stay void.
+        persistence: viewpoint: how much of a surface's misread field is fixed to the surface rather than
+            drawn anew per frame, in [0, 1]: the correlation of the field between two views of one world
+            patch (0: every frame independent, as a segmenter run on unrelated images; 1: a patch seen
+            twice under the same range and incidence is misread both times or neither). Where > 0 a patch's
+            wrong class is fixed too. Only a closer or more head-on view (a lower misread threshold) can
+            then read right what a farther view read wrong: repeated far views do not outvote the error.
+        patch_size: viewpoint: side of the square world patches of the persistent field, metres, > 0.
         depth_noise_far: viewpoint: standard deviation of the relative depth error at 5 m; it grows in
             proportion to range: ``depth * max(0, 1 + depth_noise_far * range / 5 m * eps)``, >= 0.
         boundary_prob: both: per frame, labels bleed one pixel in one random direction (left, right, up or
@@ -139,6 +147,8 @@ class SegmentationNoise:
     misread_grazing: float = 0.85
     blob_size: int = 16
     lookalike_prob: float = 0.8
+    persistence: float = 0.0
+    patch_size: float = 0.25
     depth_noise_far: float = 0.008
     boundary_prob: float = 0.3
     missing_prob: float = 0.02
@@ -155,8 +165,14 @@ class SegmentationNoise:
             size = getattr(self, name)
             if not (isinstance(size, int) and not isinstance(size, bool) and size >= 1):
                 raise ValueError(f"SegmentationNoise.{name} must be an int >= 1 pixels; got {size!r}")
+        for name in _LENGTHS:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                    and value > 0):
+                raise ValueError(f"SegmentationNoise.{name} must be a finite number > 0 metres; "
+                                 f"got {value!r}")
         for f in fields(self):
-            if f.name in _SIZES or f.name == "model":
+            if f.name in _SIZES or f.name in _LENGTHS or f.name == "model":
                 continue
             value = getattr(self, f.name)
             upper = math.inf if f.name in _UNBOUNDED else 1.0
@@ -180,7 +196,8 @@ class SegmentationNoise:
             >>> SegmentationNoise.exact().misread_near, SegmentationNoise.exact().flip_prob
             (0.0, 0.0)
         """
-        return cls(**{f.name: 0.0 for f in fields(cls) if f.name not in _SIZES and f.name != "model"})
+        shapes = (*_SIZES, *_LENGTHS, "model")
+        return cls(**{f.name: 0.0 for f in fields(cls) if f.name not in shapes})
 
     @property
     def is_exact(self) -> bool:
@@ -207,6 +224,9 @@ class SegmentationNoise:
             bleed_threshold=round(self.boundary_prob * 256),
             missing_max=round(self.missing_prob * UNIT_24), depth_scale=f32(self.depth_noise_far / FAR_M),
             max_depth=math.inf if max_depth is None else float(max_depth),
+            world_weight=f32(math.sqrt(self.persistence)),
+            frame_weight=f32(math.sqrt(1.0 - self.persistence)),
+            patch_inv=f32(1.0 / self.patch_size),
         )
 
 
@@ -222,6 +242,7 @@ def corrupt_observation(
     camera: Camera | None = None,
     episode_seed: torch.Tensor | None = None,
     step: torch.Tensor | None = None,
+    pose: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Segmenter-like noise on a batch of rendered frames (see :class:`SegmentationNoise`).
 
@@ -245,6 +266,8 @@ def corrupt_observation(
         camera: viewpoint model: the intrinsics of the frames (``h, w`` its image size).
         episode_seed: viewpoint model: (N,) int64, the seed of each frame's episode.
         step: viewpoint model: (N,) int64, each frame's step in its episode (0 at reset).
+        pose: viewpoint model with ``persistence > 0``: (N, 3) float32 ``(x, y, theta)`` of each frame's
+            camera (metres, radians), to find the world patch each pixel sees.
 
     Returns:
         ``(depth, semantic)`` of the input shapes and dtypes.
@@ -272,8 +295,16 @@ def corrupt_observation(
             raise ValueError(f"depth, semantic and generator must share a device; got {depth.device}, "
                              f"{generator.device}")
         return corrupt_uniform(depth, semantic, noise, generator, max_depth, backend, mt_kernel)
-    keys = frame_keys(*_viewpoint_inputs(depth, camera, episode_seed, step))
-    args = (depth, semantic, camera, keys, noise.viewpoint_knobs(max_depth))
+    episode_seed, step = _viewpoint_inputs(depth, camera, episode_seed, step)
+    world = None
+    if noise.persistence > 0:
+        n = depth.shape[0]
+        if not (isinstance(pose, torch.Tensor) and pose.shape == (n, 3) and pose.is_floating_point()):
+            raise ValueError(f"the viewpoint noise model with persistence > 0 needs pose=, a ({n}, 3) float "
+                             f"tensor of the frames' camera poses; got "
+                             f"{getattr(pose, 'dtype', type(pose))} {tuple(getattr(pose, 'shape', ()))}")
+        world = world_frames(episode_seed, pose.to(depth.device))
+    args = (depth, semantic, camera, frame_keys(episode_seed, step), noise.viewpoint_knobs(max_depth), world)
     if not use_kernel(backend, depth.device):
         return viewpoint_noise_torch(*args)
     from sea_torchrl.sim._viewpoint_kernel import viewpoint_noise_kernel  # noqa: PLC0415 - numba loads slowly
