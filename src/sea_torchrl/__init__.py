@@ -6,6 +6,8 @@ __version__ = "0.1.0"
 
 #: Gymnasium id of the simulator (single env via ``gymnasium.make``, batched via ``gymnasium.make_vec``).
 ENV_ID = "sea_torchrl/IndoorExploration-v0"
+#: Gymnasium id of the goal-level pipeline (``make_env``: one step is one long-term goal period, SEA's reward).
+GOAL_ENV_ID = "sea_torchrl/SemanticExploration-v0"
 
 if ENV_ID not in _gym.registry:
     # String entry points: registering costs nothing until an env is made.
@@ -13,4 +15,10 @@ if ENV_ID not in _gym.registry:
         id=ENV_ID,
         entry_point="sea_torchrl.sim.gym:IndoorExplorationGym",
         vector_entry_point="sea_torchrl.sim.gym:IndoorExplorationVectorGym",
+    )
+if GOAL_ENV_ID not in _gym.registry:
+    _gym.register(
+        id=GOAL_ENV_ID,
+        entry_point="sea_torchrl.gym_goal:SemanticExplorationGym",
+        vector_entry_point="sea_torchrl.gym_goal:SemanticExplorationVectorGym",
     )

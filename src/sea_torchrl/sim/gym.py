@@ -25,23 +25,26 @@ from tensordict import TensorDict
 
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.config import EnvConfig, RunConfig
-from sea_torchrl.sim.scene import Scene
+from sea_torchrl.sim.scene import Scene, SceneTensors
+
+
+def pose_space(scenes: SceneTensors) -> spaces.Box:
+    """The space of ``pose`` (3,) float32 ``x, y`` metres and ``theta`` radians in houses of ``scenes``
+    (shared with the goal-level face, :mod:`sea_torchrl.gym_goal`)."""
+    hh, ww = scenes.grid_shape
+    extent = float(max(hh, ww) * scenes.resolution)
+    low = np.array([0.0, 0.0, -np.pi], np.float32)
+    return spaces.Box(low, np.array([extent, extent, np.pi], np.float32), dtype=np.float32)
 
 
 def _single_spaces(env) -> tuple[spaces.Dict, spaces.Discrete]:
     cam = env.camera
     h, w = cam.image_height, cam.image_width
-    hh, ww = env.scenes.grid_shape
-    extent = float(max(hh, ww) * env.scenes.resolution)
     obs = spaces.Dict(
         {
             "depth": spaces.Box(0.0, cam.max_depth, (1, h, w), np.float32),
             "semantic": spaces.Box(0, NUM_CLASSES - 1, (h, w), np.uint8),
-            "pose": spaces.Box(
-                np.array([0.0, 0.0, -np.pi], np.float32),
-                np.array([extent, extent, np.pi], np.float32),
-                dtype=np.float32,
-            ),
+            "pose": pose_space(env.scenes),
             "collision": spaces.MultiBinary(1),
         }
     )
