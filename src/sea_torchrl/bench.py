@@ -9,7 +9,8 @@ step, and the whole low-level pipeline's env-steps/s), ``completion`` (completio
 goal period for each preset, and the pipeline with completion on vs off), ``train`` (SAC: collection
 decisions/s with completion on and off, learner updates/s against a full-resolution encoder, bytes per
 stored transition, and the split of a training iteration). Every table of ``sim`` and ``mapping`` is at
-the batch sizes asked for (``sizes=[16]``), or at its own when none are.
+the batch sizes asked for (``sizes=[16]``), or at its own when none are. ``gym_goal``: decisions/s of the
+gymnasium goal env against the TorchRL env it wraps, at N = 1 and the vector env at N = 16.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from hydra.core.config_store import ConfigStore
 from sea_torchrl.cli import command
 from sea_torchrl.config import RunConfig, check
 
-SUITES = ("sim", "render", "mapping", "planner", "completion", "train")
+SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "gym_goal")
 #: The batch sizes of each table of suite=sim and suite=mapping when ``sizes`` is not given.
 DEFAULT_SIZES: dict[str, tuple[int, ...]] = {
     "sim": (1, 16, 64, 256),
@@ -39,7 +40,7 @@ class BenchConfig(RunConfig):
     # 1, 16, 64, 256 and its stage table 64; mapping 16, 64)
     sizes: list[int] = field(default_factory=list)
     planner_sizes: list[int] = field(default_factory=lambda: [16, 64])  # N per row (suite=planner)
-    periods: int = 4  # goal periods per timed row (suite=planner, completion)
+    periods: int = 4  # goal periods per timed row (suite=planner, completion, gym_goal)
     steps: int = 60  # timed steps per configuration (suite=sim)
 
     def __post_init__(self) -> None:
@@ -87,6 +88,10 @@ def run(cfg: BenchConfig) -> str:
         from sea_torchrl.benchmarks import train
 
         return train.run(cfg)
+    if cfg.suite == "gym_goal":  # the gymnasium face vs the TorchRL env (docs/gymnasium.md)
+        from sea_torchrl.benchmarks import gym_goal
+
+        return gym_goal.run(cfg, periods=cfg.periods)
     from sea_torchrl.benchmarks import fmm, planner_episodes
 
     episodes = planner_episodes.run(cfg, sizes=tuple(cfg.planner_sizes), periods=cfg.periods)
