@@ -8,13 +8,19 @@ import math
 import pytest
 import torch
 from tensordict import TensorDict
+from torchrl.envs import Compose, TransformedEnv
 
 from sea_torchrl.camera import Camera, pixel_ray_slopes, view_geometry
 from sea_torchrl.categories import CLASS_INDEX, FLOOR, WALL
+from sea_torchrl.config import EnvConfig, MappingConfig, RunConfig
+from sea_torchrl.envs import make_mapping
 from sea_torchrl.sim._noise_tables import NEAR_M
+from sea_torchrl.sim.actions import MOVE_FORWARD, TURN_LEFT
 from sea_torchrl.sim.env import IndoorExplorationEnv
 from sea_torchrl.sim.segmentation import SegmentationNoise, corrupt_observation
+from sea_torchrl.transforms import ExplorationMetrics
 from sea_torchrl.twins import TWINS
+from tests.conftest import ascii_scene
 from tests.twin_cases import CASES
 
 
@@ -63,8 +69,10 @@ def test_a_bad_episode_seed_entry_is_refused(two_rooms, bad):
 # --- the viewpoint noise model on hand-made frames of known geometry
 CAM = Camera(image_width=64, image_height=64)
 MISREAD_ONLY = {"boundary_prob": 0.0, "missing_prob": 0.0, "depth_noise_far": 0.0}
-#: The issue's example (misread 0.15 head-on at 1 m, 0.65 at 5 m or grazing), misreads alone.
-EXAMPLE = SegmentationNoise(misread_near=0.15, misread_far=0.65, misread_grazing=0.65, **MISREAD_ONLY)
+#: The issue's example (misread 0.15 head-on at 1 m, 0.65 at 5 m or grazing), misreads alone, the field
+#: drawn anew in every frame (no persistent part: the frames below have no pose).
+EXAMPLE = SegmentationNoise(misread_near=0.15, misread_far=0.65, misread_grazing=0.65, persistence=0.0,
+                            **MISREAD_ONLY)
 
 
 def noisy(depth: torch.Tensor, semantic: torch.Tensor, noise: SegmentationNoise, seed: int = 0,
@@ -136,6 +144,7 @@ def test_misreads_prefer_look_alikes_and_keep_void_void():
     labels[:, :, 32:] = floor
     labels[:, 50:] = 0
     noise = SegmentationNoise(misread_near=0.5, misread_far=0.6, misread_grazing=0.6, lookalike_prob=0.8,
+                              persistence=0.0,
                               **MISREAD_ONLY)
     _, s = noisy(wall(1.5, frames=100), labels, noise)
     assert (s[:, 50:] == 0).all()
@@ -154,17 +163,18 @@ def test_each_frame_has_the_noise_of_its_key_whatever_the_batch():
     labels = torch.randint(1, 41, (3, 8, 8), generator=torch.Generator().manual_seed(0), dtype=torch.uint8)
     labels = labels.repeat_interleave(8, 1).repeat_interleave(8, 2).contiguous()
     seeds, steps = torch.tensor([11, -5, 2**62]), torch.tensor([0, 7, 499])
+    poses = torch.tensor([[0.0, 0.0, 0.0], [-3.0, 2.5, 2.0], [40.0, -7.0, -1.0]])
     for backend in ("torch", "kernel"):
         d3, s3 = corrupt_observation(depth[:, None], labels, SegmentationNoise(), backend=backend, camera=CAM,
-                                     episode_seed=seeds, step=steps)
+                                     episode_seed=seeds, step=steps, pose=poses)
         for i in (2, 0, 1):
             d1, s1 = corrupt_observation(depth[i : i + 1, None], labels[i : i + 1], SegmentationNoise(),
                                          backend=backend, camera=CAM, episode_seed=seeds[i : i + 1],
-                                         step=steps[i : i + 1])
+                                         step=steps[i : i + 1], pose=poses[i : i + 1])
             assert torch.equal(s1[0], s3[i]) and torch.equal(d1[0], d3[i]), (backend, i)
     # Another step or another episode seed: other noise.
     _, other = corrupt_observation(depth[:, None], labels, SegmentationNoise(), camera=CAM,
-                                   episode_seed=seeds, step=steps + 1)
+                                   episode_seed=seeds, step=steps + 1, pose=poses)
     assert not torch.equal(other, s3)
 
 
@@ -256,3 +266,101 @@ def test_the_viewpoint_model_needs_its_camera_and_keys():
         corrupt_observation(depth, labels, SegmentationNoise(), camera=CAM, episode_seed=keys["step"])
     with pytest.raises(TypeError, match="generator"):
         corrupt_observation(depth, labels, SegmentationNoise(model="uniform"), camera=CAM, **keys)
+
+
+# --- the persistent (world-anchored) part of the field
+PERSISTENT = SegmentationNoise(misread_near=0.15, misread_far=0.65, misread_grazing=0.65, persistence=1.0,
+                               **MISREAD_ONLY)
+
+
+def noisy_at(depth: torch.Tensor, labels: torch.Tensor, noise: SegmentationNoise, pose: torch.Tensor,
+             seeds: torch.Tensor, backend: str = "auto") -> torch.Tensor:
+    """The noisy labels of frames ``depth`` (n, h, w) taken at ``pose`` (n, 3) in episodes ``seeds`` (n,),
+    frame i at step i."""
+    n = depth.shape[0]
+    return corrupt_observation(depth[:, None], labels, noise, backend=backend, camera=CAM, episode_seed=seeds,
+                               step=torch.arange(n), pose=pose)[1]
+
+
+@pytest.mark.parametrize("backend", ["torch", "kernel"])
+def test_a_persistent_field_misreads_a_patch_alike_in_every_view_from_the_same_place(backend):
+    frames = 6
+    labels = torch.full((frames, 64, 64), WALL, dtype=torch.uint8)
+    depth, pose = wall(2.5, frames=frames), torch.tensor([[0.3, -0.2, 0.1]]).expand(frames, 3)
+    seeds = torch.full((frames,), 7)
+    alike = noisy_at(depth, labels, PERSISTENT, pose, seeds, backend)
+    assert (alike != labels).any() and (alike == alike[:1]).all()  # same misreads, same wrong classes
+    independent = SegmentationNoise(**{**vars(PERSISTENT), "persistence": 0.0})
+    fresh = noisy_at(depth, labels, independent, pose, seeds, backend)
+    assert not (fresh == fresh[:1]).all()
+    other_episode = noisy_at(depth, labels, PERSISTENT, pose, seeds + 1, backend)
+    assert not torch.equal(other_episode, alike)
+
+
+def test_a_persistent_field_keeps_the_models_misread_rate():
+    # 400 episodes of a frontal wall at 2 m: each frame holds about 16 patches of 0.25 m, so the rate over
+    # the episodes has an sd near 0.01.
+    episodes = 400
+    labels = torch.full((episodes, 64, 64), WALL, dtype=torch.uint8)
+    depth = wall(2.0, frames=episodes)
+    pose = torch.zeros(episodes, 3)
+    s = noisy_at(depth, labels, PERSISTENT, pose, torch.arange(episodes))
+    seen = depth > 0
+    assert abs(float((s != labels)[seen].float().mean()) - expected_rate(depth, PERSISTENT, seen)) < 0.03
+
+
+def test_under_a_persistent_field_a_closer_view_reads_right_only_more():
+    # One wall at x = 4.6 m seen head-on from x = 0 (4.6 m) and from x = 3.6 m (1 m), the same heading, in
+    # 40 episodes. A pixel is misread where the patch's normal lies below its view's threshold, and the near
+    # view's thresholds are all below the far view's: a patch misread from near is misread from far, and
+    # some patches misread from far are read right from near.
+    episodes = 40
+    depth = torch.stack([wall(4.6), wall(1.0)])[:, 0].repeat(episodes, 1, 1)
+    labels = torch.full(depth.shape, WALL, dtype=torch.uint8)
+    pose = torch.tensor([[0.0, 0.0, 0.0], [3.6, 0.0, 0.0]]).repeat(episodes, 1)
+    seeds = torch.arange(episodes).repeat_interleave(2)
+    wrong = noisy_at(depth, labels, PERSISTENT, pose, seeds) != labels
+    left, up = pixel_ray_slopes(CAM)
+    patch = torch.floor(depth * left / PERSISTENT.patch_size).long()  # y patch of each pixel (x is one patch)
+    fixed = 0
+    for e in range(episodes):
+        far, near = (wrong[2 * e + k][depth[2 * e + k] > 0] for k in (0, 1))
+        far_patch, near_patch = (patch[2 * e + k][depth[2 * e + k] > 0] for k in (0, 1))
+        for p in near_patch.unique():
+            if not (far_patch == p).any():
+                continue
+            near_wrong, far_wrong = near[near_patch == p], far[far_patch == p]
+            assert not near_wrong.any() or far_wrong.all(), (e, int(p))
+            fixed += int(far_wrong.all() and not near_wrong.any())
+    assert fixed >= 10
+
+
+def test_persistence_needs_the_frames_poses():
+    labels = torch.full((1, 64, 64), WALL, dtype=torch.uint8)
+    with pytest.raises(ValueError, match=r"persistence > 0 needs pose=, a \(1, 3\) float tensor"):
+        corrupt_observation(wall(2.0)[:, None], labels, PERSISTENT, camera=CAM,
+                            episode_seed=torch.tensor([0]), step=torch.tensor([0]))
+    with pytest.raises(ValueError, match="patch_size must be a finite number > 0 metres; got 0"):
+        SegmentationNoise(patch_size=0)
+
+
+def test_a_policy_that_looks_again_from_closer_maps_more_accurately():
+    # A 6 m hall with furniture at its east end, seen from its west end: one policy turns on the spot for
+    # 36 steps; the other turns once round, walks 3.5 m east and turns once round there. Under the default
+    # world (viewpoint noise, evidence fusion) the second maps its cells more often right: ASCP / CovP
+    # higher in each of four episodes (one start; the episodes differ in their noise).
+    rows = (["#" + "." * 54 + "TTTCCCB#"] * 6 + ["#" + "." * 61 + "#"] * 10
+            + ["#" + "." * 54 + "BBBTTTC#"] * 6)
+    scene = ascii_scene("\n".join(["#" * 63, *rows, "#" * 63]))
+    cfg = RunConfig(env=EnvConfig(num_envs=4), mapping=MappingConfig(map_size=256))
+    runs = {}
+    for name, actions in (("stays", [TURN_LEFT] * 36),
+                          ("closer", [TURN_LEFT] * 12 + [MOVE_FORWARD] * 14 + [TURN_LEFT] * 12)):
+        sim = IndoorExplorationEnv([scene], num_envs=4, start_pose=torch.tensor([0.6, 1.2, 0.0]), seed=5)
+        env = TransformedEnv(sim, Compose(make_mapping(cfg, sim.scenes.resolution),
+                                          ExplorationMetrics(scenes=sim.scenes)))
+        td = env.reset()
+        for a in actions:
+            td = env.step(td.set("action", torch.full((4,), a)))["next"]
+        runs[name] = td["ascp"][:, 0] / td["covp"][:, 0]
+    assert (runs["closer"] > runs["stays"] + 0.1).all(), runs

@@ -175,7 +175,7 @@ def run(device: str = "cpu") -> str:
     for n in (16, 64, 256):
         frame = caster(batch, scene_idx[:n], pose[:n])
         keys = {"camera": camera, "episode_seed": torch.arange(n, device=dev),  # the viewpoint model's keys
-                "step": torch.zeros(n, dtype=torch.long, device=dev)}
+                "step": torch.zeros(n, dtype=torch.long, device=dev), "pose": pose[:n]}
         fast, ops = (_seconds(lambda f=frame, b=b, k=keys: corrupt_observation(*f, noise, gen, backend=b,
                                                                                **k), dev)
                      for b in ("auto", "torch"))

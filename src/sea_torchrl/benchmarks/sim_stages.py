@@ -64,7 +64,7 @@ def time_stages(
                                                              max_depth=env.camera.max_depth, backend=b,
                                                              mt_kernel=env.mt_kernel, camera=env.camera,
                                                              episode_seed=env.episode_seed,
-                                                             step=env.step_count),
+                                                             step=env.step_count, pose=env.pose),
         "env _step": step,
     }
     times = median_ms(stages, repeats)

@@ -32,7 +32,7 @@ import torch
 #: How a new view of a cell changes its label: see the module docstring.
 FUSION_MODES: tuple[str, ...] = ("last", "best_view", "votes")
 #: The mode ``SemanticMapping`` and ``mapping.fusion`` default to (docs/results.md, Evidence fusion).
-DEFAULT_FUSION = "votes"
+DEFAULT_FUSION = "best_view"
 #: Bytes of evidence per cell of each mode but ``last``: views, score (and runner, runner_score).
 EVIDENCE_BYTES = {"best_view": 2, "votes": 4}
 

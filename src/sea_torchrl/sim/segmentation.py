@@ -26,9 +26,9 @@ Examples:
     >>> d, s = corrupt_observation(depth, semantic, SegmentationNoise.exact())
     >>> d is depth and s is semantic
     True
-    >>> seeds, steps = torch.tensor([5, 6]), torch.tensor([0, 0])
+    >>> seeds, steps, poses = torch.tensor([5, 6]), torch.tensor([0, 0]), torch.zeros(2, 3)
     >>> d, s = corrupt_observation(depth, semantic, SegmentationNoise(), camera=camera, episode_seed=seeds,
-    ...                            step=steps)
+    ...                            step=steps, pose=poses)
     >>> bool(((s >= 0) & (s <= 40)).all()), s.dtype, d.shape
     (True, torch.uint8, torch.Size([2, 1, 8, 8]))
     >>> gen = torch.Generator().manual_seed(0)  # the uniform model draws from a generator
@@ -90,7 +90,7 @@ class SegmentationNoise:
         misread_near: viewpoint: probability that a labelled pixel is misread when its surface is 1 m away
             (``NEAR_M``, range along the ray) and seen head-on (cos of incidence 1), in (0, 1); 0 with the
             next two turns misreads off. The three defaults are calibrated on train (docs/results.md,
-            "Perception v2": nearest frontier's ASCP / CovP 0.44 with votes fusion).
+            "World v3": nearest frontier's ASCP / CovP 0.435 with best-view fusion and persistence 0.8).
         misread_far: viewpoint: the same at 5 m (``FAR_M``) head-on, in [misread_near, 1).
         misread_grazing: viewpoint: the same at 1 m seen at grazing incidence (cos 0), in [misread_near, 1).
             The probit of the probability is linear in range and in ``1 - cos`` through these three points:
@@ -142,12 +142,12 @@ class SegmentationNoise:
 
     # Not frozen: hydra uses this dataclass as a structured-config node, and frozen nodes refuse overrides.
     model: str = "viewpoint"
-    misread_near: float = 0.2
-    misread_far: float = 0.85
-    misread_grazing: float = 0.85
+    misread_near: float = 0.15
+    misread_far: float = 0.7
+    misread_grazing: float = 0.7
     blob_size: int = 16
     lookalike_prob: float = 0.8
-    persistence: float = 0.0
+    persistence: float = 0.8
     patch_size: float = 0.25
     depth_noise_far: float = 0.008
     boundary_prob: float = 0.3
@@ -211,7 +211,7 @@ class SegmentationNoise:
         Examples:
             >>> k = SegmentationNoise().viewpoint_knobs()
             >>> round(k.z_near, 3), k.bleed_threshold, k.blob
-            (-0.842, 77, 16)
+            (-1.036, 77, 16)
         """
         probit = statistics.NormalDist().inv_cdf
         misread = self.misread_near > 0
@@ -266,8 +266,8 @@ def corrupt_observation(
         camera: viewpoint model: the intrinsics of the frames (``h, w`` its image size).
         episode_seed: viewpoint model: (N,) int64, the seed of each frame's episode.
         step: viewpoint model: (N,) int64, each frame's step in its episode (0 at reset).
-        pose: viewpoint model with ``persistence > 0``: (N, 3) float32 ``(x, y, theta)`` of each frame's
-            camera (metres, radians), to find the world patch each pixel sees.
+        pose: viewpoint model with misreads and ``persistence > 0``: (N, 3) float32 ``(x, y, theta)`` of
+            each frame's camera (metres, radians), to find the world patch each pixel sees.
 
     Returns:
         ``(depth, semantic)`` of the input shapes and dtypes.
@@ -278,7 +278,8 @@ def corrupt_observation(
         >>> noise = SegmentationNoise(misread_near=0.9, misread_far=0.9, misread_grazing=0.9,
         ...                           lookalike_prob=1.0, boundary_prob=0.0, missing_prob=0.0)
         >>> _, s = corrupt_observation(torch.ones(1, 1, 32, 32), semantic, noise, camera=cam,
-        ...                            episode_seed=torch.tensor([3]), step=torch.tensor([0]))
+        ...                            episode_seed=torch.tensor([3]), step=torch.tensor([0]),
+        ...                            pose=torch.zeros(1, 3))
         >>> sorted(s[0, :, :16].unique().tolist()), set(s[0, :, 16:].unique().tolist()) <= {5, 7, 13, 26, 36}
         ([0], True)
     """
@@ -297,7 +298,7 @@ def corrupt_observation(
         return corrupt_uniform(depth, semantic, noise, generator, max_depth, backend, mt_kernel)
     episode_seed, step = _viewpoint_inputs(depth, camera, episode_seed, step)
     world = None
-    if noise.persistence > 0:
+    if noise.persistence > 0 and noise.misread_near > 0:  # the persistent field: where each pixel looks
         n = depth.shape[0]
         if not (isinstance(pose, torch.Tensor) and pose.shape == (n, 3) and pose.is_floating_point()):
             raise ValueError(f"the viewpoint noise model with persistence > 0 needs pose=, a ({n}, 3) float "
