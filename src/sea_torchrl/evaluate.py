@@ -35,7 +35,9 @@ from sea_torchrl.curves_plot import plot_curves
 from sea_torchrl.episodes import SPLIT_SIZES, Episode, EpisodeFile, load_episode_file, reset_tensordict
 from sea_torchrl.runs import fingerprint, write_json, write_text
 
-POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "sac")
+POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "mapex", "pipe", "sac")
+#: The prediction-guided explorers (issue 20), whose gain kind is ``gain`` and settings ``prediction.*``.
+PREDICTION_POLICIES = ("mapex", "pipe")
 METRICS = ("covp", "ascp")
 #: Reported too when ``completion.enabled``: the same metrics on the completed map M_cmplt.
 COMPLETED_METRICS = ("covc", "ascc")
@@ -53,6 +55,32 @@ def metrics_of(cfg: RunConfig) -> tuple[str, ...]:
 
 
 @dataclass
+class PredictionConfig:
+    """``policy=mapex|pipe``: the prediction-guided explorers' settings (docs/explorers.md), metres."""
+
+    min_distance: float = 2.5  # geodesic; nearer candidates only when no other is valid (as frontiers')
+    cost_floor: float = 1.0  # the least path cost a gain is divided by
+    uncertainty_weight: float = 1.0  # a in [0, 1]: cell worth (1 - a) + a (1 - m_conf); 1 = MapEx
+    semantic_weight: float = 1.0  # gain=semantic: object-class cells count 1 + this
+    block_size: float = 0.6  # candidate block side: one frontier viewpoint and one reachable cell each
+    coarsen: int = 4  # the gain's grid is this many times coarser than the map (0.15 m cells)
+    views: int = 8  # headings sampled per viewpoint
+    rays_per_view: int = 8  # rays per heading step (views * rays_per_view around a viewpoint), even
+
+    def __post_init__(self) -> None:
+        check(self.min_distance >= 0 and self.cost_floor >= 0,
+              f"min_distance and cost_floor must be >= 0 metres; got {self.min_distance}, {self.cost_floor}")
+        check(0.0 <= self.uncertainty_weight <= 1.0,
+              f"uncertainty_weight must lie in [0, 1]; got {self.uncertainty_weight}")
+        check(self.semantic_weight >= 0, f"semantic_weight must be >= 0; got {self.semantic_weight}")
+        check(self.block_size > 0, f"block_size must be > 0 metres; got {self.block_size}")
+        check(all(isinstance(v, int) and v >= 1 for v in (self.coarsen, self.views, self.rays_per_view)),
+              f"coarsen, views and rays_per_view must be ints >= 1; got {self.coarsen}, {self.views}, "
+              f"{self.rays_per_view}")
+        check(self.rays_per_view % 2 == 0, f"rays_per_view must be even; got {self.rays_per_view}")
+
+
+@dataclass
 class EvaluateConfig(RunConfig):
     """``python -m sea_torchrl.evaluate``: which policy, which episodes, where results go."""
 
@@ -67,10 +95,15 @@ class EvaluateConfig(RunConfig):
     # {seed} (e.g. runs/seed{seed}/policy.pt)
     checkpoint: str = ""
     seeds: list[int] = field(default_factory=list)  # training seeds: one run per seed; [] = one run
+    # policy=mapex|pipe: what a cell seen is worth: coverage (MapEx: uncertainty) or semantic (object classes
+    # weighted up); the run is named <policy> or <policy>_semantic
+    gain: str = "coverage"
+    prediction: PredictionConfig = field(default_factory=PredictionConfig)
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check(self.policy in POLICIES, f"policy must be one of {POLICIES}; got {self.policy!r}")
+        check(self.gain in ("coverage", "semantic"), f"gain must be coverage or semantic; got {self.gain!r}")
         check(self.split in SPLIT_SIZES, f"split must be one of {tuple(SPLIT_SIZES)}; got {self.split!r}")
         check(self.episodes >= 1, f"episodes must be >= 1; got {self.episodes}")
         check(
@@ -113,6 +146,8 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
     agent = cfg.env.house.agent_radius
     if cfg.policy == "sac":
         return load_sac_policy(cfg)
+    if cfg.policy in PREDICTION_POLICIES:
+        return make_prediction_explorer(cfg, resolution)
     if cfg.policy == "random":
         return RandomGoal(seed=cfg.seed)
     if cfg.policy == "nearest_frontier":
@@ -120,6 +155,27 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
     if cfg.policy == "confidence_frontier":
         return ConfidenceFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
     return UtilityFrontier(resolution, agent_radius=agent, seed=cfg.seed, backend=cfg.backend)
+
+
+def make_prediction_explorer(cfg: EvaluateConfig, resolution: float):
+    """:class:`~sea_torchrl.planning.mapex.MapExExplorer` or :class:`~sea_torchrl.planning.pipe.PipeExplorer`
+    with ``cfg.gain`` and ``cfg.prediction``'s settings and the simulator's camera."""
+    from sea_torchrl.planning.mapex import MapExExplorer
+    from sea_torchrl.planning.pipe import PipeExplorer
+
+    p = cfg.prediction
+    kind = MapExExplorer if cfg.policy == "mapex" else PipeExplorer
+    return kind(resolution, camera=cfg.env.camera, gain=cfg.gain, agent_radius=cfg.env.house.agent_radius,
+                min_distance=p.min_distance, cost_floor=p.cost_floor, uncertainty_weight=p.uncertainty_weight,
+                semantic_weight=p.semantic_weight, block_size=p.block_size, coarsen_factor=p.coarsen,
+                views=p.views, rays_per_view=p.rays_per_view, seed=cfg.seed, backend=cfg.backend)
+
+
+def method_name(cfg: EvaluateConfig) -> str:
+    """The name a run's files and tables carry: the policy, with ``_semantic`` for ``gain=semantic`` of the
+    prediction-guided explorers."""
+    semantic = cfg.policy in PREDICTION_POLICIES and cfg.gain == "semantic"
+    return f"{cfg.policy}_semantic" if semantic else cfg.policy
 
 
 def load_sac_policy(cfg: EvaluateConfig):
@@ -227,6 +283,8 @@ def command_line(cfg: EvaluateConfig) -> str:
         keys += f" episode_file={cfg.episode_file}"
     if cfg.final:
         keys += " final=true"
+    if cfg.policy in PREDICTION_POLICIES:
+        keys += f" gain={cfg.gain}"
     if cfg.completion.enabled:
         keys += f" completion.enabled=true completion.checkpoint={cfg.completion.checkpoint!r}"
     return f"python -m sea_torchrl.evaluate {keys}"
@@ -276,7 +334,7 @@ def evaluate_one(cfg: EvaluateConfig, training_seed: int | None, file: EpisodeFi
         ValueError: ``training_seed`` is not the seed the checkpoint records.
     """
     policy = make_policy(cfg, cfg.env.house.resolution)
-    method, seed = cfg.policy, training_seed
+    method, seed = method_name(cfg), training_seed
     if cfg.policy == "sac":
         method = policy.recipe
         check(

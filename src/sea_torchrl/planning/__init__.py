@@ -7,7 +7,10 @@
   :mod:`~sea_torchrl.planning.windows` and :mod:`~sea_torchrl.planning.dilate`;
 - :class:`RandomGoal`, :class:`NearestFrontier`, :class:`UtilityFrontier`, :class:`ConfidenceFrontier`
   (:mod:`~sea_torchrl.planning.frontier`): goals without learning; :class:`BouncePolicy`: actions without
-  a map.
+  a map;
+- :class:`MapExExplorer` (:mod:`~sea_torchrl.planning.mapex`), :class:`PipeExplorer`
+  (:mod:`~sea_torchrl.planning.pipe`): prediction-guided goals, by the information gain of
+  :mod:`~sea_torchrl.planning.info_gain` at a viewpoint or along the path to it.
 
 The goal convention and the agent radius are :mod:`sea_torchrl.geometry`'s.
 
@@ -42,6 +45,8 @@ from sea_torchrl.planning.frontier import (
     nearest_frontier_cell,
     utility_frontier_cell,
 )
+from sea_torchrl.planning.mapex import MapExExplorer
+from sea_torchrl.planning.pipe import PipeExplorer
 from sea_torchrl.planning.waypoints import (
     collision_cells,
     goal_set,
@@ -59,7 +64,9 @@ __all__ = [
     "ConfidenceFrontier",
     "ControllerState",
     "FMMController",
+    "MapExExplorer",
     "NearestFrontier",
+    "PipeExplorer",
     "RandomGoal",
     "UtilityFrontier",
     "collision_cells",
