@@ -22,7 +22,7 @@ from hydra.core.config_store import ConfigStore
 from sea_torchrl.cli import command
 from sea_torchrl.config import RunConfig, check
 
-SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "gym_goal")
+SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "explorers", "gym_goal")
 #: The batch sizes of each table of suite=sim and suite=mapping when ``sizes`` is not given.
 DEFAULT_SIZES: dict[str, tuple[int, ...]] = {
     "sim": (1, 16, 64, 256),
@@ -88,6 +88,10 @@ def run(cfg: BenchConfig) -> str:
         from sea_torchrl.benchmarks import train
 
         return train.run(cfg)
+    if cfg.suite == "explorers":  # ms per env per decision of the explorers (docs/explorers.md, issue 20)
+        from sea_torchrl.benchmarks import explorers
+
+        return explorers.run(cfg, sizes=tuple(cfg.sizes) or (16,), periods=cfg.periods)
     if cfg.suite == "gym_goal":  # the gymnasium face vs the TorchRL env (docs/gymnasium.md)
         from sea_torchrl.benchmarks import gym_goal
 
