@@ -50,7 +50,7 @@ def test_a_tiny_run_writes_its_outputs(finished):
     metrics = json.loads((out / "metrics.json").read_text())
     assert [h["phase"] for h in metrics["history"]] == ["completion", "completion", "confidence"]
     assert "| nearest observed label |" in (out / "report.md").read_text()
-    assert "preset: default" in (out / "config.yaml").read_text()
+    assert "preset: unet8" in (out / "config.yaml").read_text()
     losses = (out / "logs" / "completion" / "scalars" / "train" / "completion_loss.csv").read_text()
     assert [int(r.split(",")[0]) for r in losses.splitlines()] == list(range(1, 9))
 
@@ -63,7 +63,7 @@ def test_an_interrupted_run_resumes_to_the_same_weights(finished, tmp_path_facto
     a = torch.load(out / "completion.pt", weights_only=True)
     b = torch.load(tmp_path / "completion.pt", weights_only=True)
     for net in ("completion", "confidence"):
-        for key, value in a[net]["state_dict"].items():
+        for key, value in a[net].get("state_dict", {}).items():  # a v2 pair: the head is in completion
             assert torch.equal(value, b[net]["state_dict"][key]), (net, key)
     scalars = "logs/completion/scalars/train/completion_loss.csv"
     assert (tmp_path / scalars).read_text() == (out / scalars).read_text()  # no row twice, same values
@@ -78,7 +78,7 @@ def test_a_changed_config_does_not_resume_a_run(finished, tmp_path_factory):
 @pytest.mark.parametrize(("override", "match"), [
     ("recipe.optim.batch_size=1", r"^recipe\.optim\.batch_size: got 1; allowed: an int >= 2 \(batch norm"),
     ("recipe.model.preset=huge", r"^recipe\.model\.preset: got 'huge'; allowed: one of \('default', 'ssc"),
-    ("mapping.local_size=100", r"^mapping\.local_size: got 100; allowed: a multiple of 32"),
+    ("mapping.local_size=100", r"^mapping\.local_size: got 100; allowed: a multiple of 8"),
     ("recipe.data.frontier_fraction=2", r"^recipe\.data\.frontier_fraction: got 2\.0; allowed: in \[0, 1\]$"),
 ])
 def test_bad_values_are_refused_naming_the_key(override, match):

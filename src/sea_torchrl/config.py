@@ -149,9 +149,17 @@ class CompletionConfig:
 
     enabled: bool = False  # make_env adds completion, confidence, the full mapper and CovC / ASCC
     checkpoint: str = ""  # .pt file of the completion + confidence nets; "" = the shipped default
+    # decoding rule: a predicted cell whose confidence is below this is not written into M_cmplt (0 = all)
+    min_confidence: float = 0.0
 
     def __post_init__(self) -> None:
         check(isinstance(self.enabled, bool), f"enabled must be true or false; got {self.enabled!r}")
+        check(
+            isinstance(self.min_confidence, (int, float))
+            and not isinstance(self.min_confidence, bool)
+            and 0.0 <= self.min_confidence <= 1.0,
+            f"min_confidence must be a number in [0, 1]; got {self.min_confidence!r}",
+        )
         check(
             isinstance(self.checkpoint, str) and (self.checkpoint == "" or self.checkpoint.endswith(".pt")),
             f"checkpoint must be '' (the shipped default) or a path ending in .pt; got {self.checkpoint!r}",

@@ -144,7 +144,7 @@ def make_env(
                 f"completion.enabled needs mapping.local_size to be a multiple of {SIZE_MULTIPLE} (the "
                 f"networks halve it five times); got {cfg.mapping.local_size}"
             )
-        nets = load_completion_checkpoint(cfg.completion.checkpoint, device=cfg.device)[:2]
+        nets = load_completion_checkpoint(cfg.completion.checkpoint, device=cfg.device, fuse=True)[:2]
     low = make_low_level_env(cfg, num_envs, scenes, near_floor=True)  # the explorers need the near floor
     n = low.batch_size[0]
     decision = Composite(
@@ -156,7 +156,13 @@ def make_env(
         ClosedLoopMultiAction(controller, steps=cfg.planner.goal_period, decision_spec=decision)
     )
     if nets is not None:
-        add_completion(low, *nets, confidence_gate=cfg.mapping.confidence_gate)
+        add_completion(
+            low,
+            *nets,
+            confidence_gate=cfg.mapping.confidence_gate,
+            min_confidence=cfg.completion.min_confidence,
+            change_radius=completion_change_radius(cfg, low.base_env.scenes.resolution),
+        )
     low.append_transform(make_reward(cfg, low.base_env.scenes.resolution))
     return low
 
@@ -182,8 +188,27 @@ def make_reward(cfg: RunConfig, resolution: float) -> SEAReward:
     )
 
 
+def completion_change_radius(cfg: RunConfig, resolution: float) -> int:
+    """Cells (Chebyshev) from the agent's start and end cells of a goal period within which the period can
+    write: its travel (``goal_period`` forward steps) plus the mapping window's half side, plus one.
+
+    :class:`CompletedMapMetrics` rescores only that box each period (issue 15: incremental CovC / ASCC).
+    """
+    import math
+
+    from sea_torchrl.mapping.projection import window_size
+
+    travel = math.ceil(cfg.planner.goal_period * cfg.env.forward_step / resolution)
+    return travel + window_size(cfg.env.camera, resolution) // 2 + 1
+
+
 def add_completion(
-    env: TransformedEnv, completion: nn.Module, confidence: nn.Module, confidence_gate: bool = False
+    env: TransformedEnv,
+    completion: nn.Module,
+    confidence: nn.Module,
+    confidence_gate: bool = False,
+    min_confidence: float = 0.0,
+    change_radius: int | None = None,
 ) -> TransformedEnv:
     """Append SEA's local and full mappers (III.B, III.D) to ``env``, in place, and return it.
 
@@ -199,9 +224,15 @@ def add_completion(
         confidence: ``(m_pred, m_proj) -> confidence logits`` network.
         confidence_gate: SEA III.D read literally (``mapping.confidence_gate``): observed cells keep the
             network's confidence and ``mask_conf`` gates the paper's M_proj, on which M_cmplt is built.
+        min_confidence: the decoding threshold (``completion.min_confidence``): cells predicted below it
+            are not written into M_cmplt.
+        change_radius: :class:`CompletedMapMetrics`'s incremental box (:func:`completion_change_radius`);
+            None recounts the full maps every period.
     """
     env.append_transform(MapCompletion(completion))
     env.append_transform(ConfidenceEstimation(confidence, trust_observed=not confidence_gate))
-    env.append_transform(ConfidenceAwareFullMapper(confidence_gate=confidence_gate))
-    env.append_transform(CompletedMapMetrics())
+    env.append_transform(
+        ConfidenceAwareFullMapper(confidence_gate=confidence_gate, min_confidence=min_confidence)
+    )
+    env.append_transform(CompletedMapMetrics(change_radius=change_radius))
     return env

@@ -56,7 +56,7 @@ import json
 import math
 import os
 import shutil
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -73,10 +73,12 @@ FORMAT = "sea_torchrl.completion_pairs"
 #: Bumped whenever the stored layout or the collection procedure changes; part of the cache key.
 DATA_VERSION = 1
 #: Explorer names by the id stored in ``explorer``.
-EXPLORERS: tuple[str, ...] = ("nearest_frontier", "random")
+EXPLORERS: tuple[str, ...] = ("nearest_frontier", "random", "utility_frontier")
 #: Seed offsets of the three random streams of a collection (the env uses ``seed`` itself): the explorer
 #: draw, the random explorer's goals, the frontier explorer's fallback goals.
 CHOICE_SEED, RANDOM_SEED, FALLBACK_SEED = 1, 2, 3
+#: Seed step between train shards (:attr:`DataConfig.train_shards`): shard k collects with seed + k * this.
+SHARD_SEED = 1009
 
 
 def pair_fields(local_size: int) -> dict[str, tuple[torch.dtype, tuple[int, ...]]]:
@@ -108,17 +110,26 @@ class DataConfig:
     val_pairs: int = 256  # pairs collected on the val split (metrics and the final report)
     train_scenes: int = 64  # houses 0..train_scenes-1 of the train split, walked in turn
     val_scenes: int = 16  # houses 0..val_scenes-1 of the val split
+    test_pairs: int = 512  # pairs collected on the test split (only with recipe.test=true: the final report)
+    test_scenes: int = 32  # houses 0..test_scenes-1 of the test split
+    # train pairs collected as this many datasets of train_pairs / shards, seeds seed + SHARD_SEED * k
+    # (separate processes can collect them at once; the recipe concatenates them)
+    train_shards: int = 1
     num_envs: int = 16  # envs stepped as one batch while collecting (16: 1.6x cheaper per pair than 8)
     frontier_fraction: float = 0.5  # chance that an episode of an env uses nearest-frontier, else random
+    utility_fraction: float = 0.0  # chance that it uses utility-frontier (TARE-like) instead (issue 15)
+    # goal period lengths in low-level steps, one drawn per env and episode; [] = planner.goal_period alone
+    period_choices: list[int] = field(default_factory=list)
     include_reset: bool = True  # also store the pair of the reset observation (period 0)
     seed: int = 0  # seed of the collection: starts, noise, explorer draws (independent of the nets' seed)
     cache_dir: str = "outputs/completion_data"  # datasets are kept here under a key, reused if they match
 
     def __post_init__(self) -> None:
-        for name in ("train_pairs", "val_pairs", "train_scenes", "val_scenes", "num_envs"):
+        for name in ("train_pairs", "val_pairs", "train_scenes", "val_scenes", "num_envs", "test_pairs",
+                     "test_scenes", "train_shards"):
             value = getattr(self, name)
             check(isinstance(value, int) and value >= 1, f"{name} must be an int >= 1; got {value!r}")
-        for name, split in (("train_scenes", "train"), ("val_scenes", "val")):
+        for name, split in (("train_scenes", "train"), ("val_scenes", "val"), ("test_scenes", "test")):
             size = len(SPLIT_SEEDS[split])
             check(
                 getattr(self, name) <= size,
@@ -127,6 +138,15 @@ class DataConfig:
         check(
             0.0 <= self.frontier_fraction <= 1.0,
             f"frontier_fraction must lie in [0, 1]; got {self.frontier_fraction!r}",
+        )
+        check(
+            0.0 <= self.utility_fraction <= 1.0 - self.frontier_fraction,
+            f"utility_fraction must lie in [0, 1 - frontier_fraction]; got {self.utility_fraction!r}",
+        )
+        self.period_choices = [int(p) for p in self.period_choices]
+        check(
+            all(p >= 1 for p in self.period_choices),
+            f"period_choices must be low-level step counts >= 1; got {self.period_choices!r}",
         )
         check(self.seed >= 0, f"seed must be >= 0; got {self.seed!r}")
         check(bool(self.cache_dir), "cache_dir must be a folder path; got ''")
@@ -156,14 +176,22 @@ def truth_crop(
     return crop_at(ground_truth, agent_cell - agent_local, (size, size))
 
 
-def draw_explorers(n: int, frontier_fraction: float, generator: torch.Generator) -> torch.Tensor:
-    """(n,) uint8 explorer ids (:data:`EXPLORERS`): 0 with probability ``frontier_fraction``, else 1.
+def draw_explorers(
+    n: int, frontier_fraction: float, generator: torch.Generator, utility_fraction: float = 0.0
+) -> torch.Tensor:
+    """(n,) uint8 explorer ids (:data:`EXPLORERS`): 0 with probability ``frontier_fraction``, 2 with
+    ``utility_fraction``, else 1 (one uniform draw per env: with ``utility_fraction = 0`` the draws of the
+    two-explorer collections).
 
     Examples:
         >>> draw_explorers(4, 1.0, torch.Generator().manual_seed(0))
         tensor([0, 0, 0, 0], dtype=torch.uint8)
     """
-    return (torch.rand(n, generator=generator) >= frontier_fraction).to(torch.uint8)
+    u = torch.rand(n, generator=generator)
+    ids = (u >= frontier_fraction).to(torch.uint8)
+    return torch.where((u >= frontier_fraction) & (u < frontier_fraction + utility_fraction), 2, ids).to(
+        torch.uint8
+    )
 
 
 def make_pairs(
@@ -330,6 +358,8 @@ def collection_meta(
     frontier_fraction: float,
     include_reset: bool,
     seed: int,
+    utility_fraction: float = 0.0,
+    period_choices: tuple[int, ...] = (),
 ) -> dict[str, Any]:
     """Everything a dataset depends on, as JSON-ready values (its cache key hashes this)."""
     env = asdict(cfg.env)
@@ -346,7 +376,9 @@ def collection_meta(
         "num_envs": num_envs,
         "num_scenes": num_scenes,
         "include_reset": include_reset,
-        "explorers": {"names": list(EXPLORERS), "frontier_fraction": frontier_fraction},
+        "explorers": {"names": list(EXPLORERS), "frontier_fraction": frontier_fraction,
+                      **({"utility_fraction": utility_fraction} if utility_fraction else {})},
+        **({"period_choices": list(period_choices)} if period_choices else {}),
         "generator_version": _generator_version(),
         "device": cfg.device,
         "env": env,
@@ -367,6 +399,8 @@ def collect_pairs(
     include_reset: bool = DataConfig.include_reset,
     seed: int = DataConfig.seed,
     progress: bool = True,
+    utility_fraction: float = 0.0,
+    period_choices: tuple[int, ...] = (),
 ) -> Path:
     """Roll out mixed explorers on ``split`` and store ``pairs`` pairs at ``path`` (see the module docstring).
 
@@ -389,6 +423,10 @@ def collect_pairs(
         seed: env seed (starts, noise); the explorer draw and the goals use ``seed`` plus
             :data:`CHOICE_SEED`, :data:`RANDOM_SEED`, :data:`FALLBACK_SEED`.
         progress: show a tqdm bar.
+        utility_fraction: chance of :class:`~sea_torchrl.planning.frontier.UtilityFrontier` per episode.
+        period_choices: goal periods in low-level steps; each env draws one per episode (uniformly, from
+            the choice stream) and picks a new goal and stores a pair at the end of each of its periods.
+            The pipeline steps at their greatest common divisor; ``()``: ``cfg.planner.goal_period``.
 
     Returns:
         ``path``.
@@ -398,7 +436,7 @@ def collect_pairs(
         ValueError: ``pairs``, ``num_envs`` or ``frontier_fraction`` out of range.
     """
     from sea_torchrl.envs import make_env
-    from sea_torchrl.planning.frontier import NearestFrontier, RandomGoal
+    from sea_torchrl.planning.frontier import NearestFrontier, RandomGoal, UtilityFrontier
     from sea_torchrl.transforms import full_maps
 
     path = Path(path)
@@ -410,6 +448,10 @@ def collect_pairs(
     if not 0.0 <= frontier_fraction <= 1.0:
         raise ValueError(f"frontier_fraction must lie in [0, 1]; got {frontier_fraction!r}")
     run_cfg = _collection_config(cfg, split=split, num_envs=num_envs, num_scenes=num_scenes, seed=seed)
+    choices = torch.tensor(list(period_choices) or [cfg.planner.goal_period])
+    base = math.gcd(*choices.tolist())
+    if period_choices:
+        run_cfg = replace(run_cfg, planner=replace(run_cfg.planner, goal_period=base))
     meta = collection_meta(
         cfg,
         split=split,
@@ -419,12 +461,16 @@ def collect_pairs(
         frontier_fraction=frontier_fraction,
         include_reset=include_reset,
         seed=seed,
+        utility_fraction=utility_fraction,
+        period_choices=tuple(period_choices),
     )
     env = make_env(run_cfg)
     resolution, agent = env.base_env.scenes.resolution, cfg.env.house.agent_radius
     frontier = NearestFrontier(resolution, agent_radius=agent, seed=seed + FALLBACK_SEED, backend=cfg.backend)
     random = RandomGoal(seed=seed + RANDOM_SEED)
+    utility = UtilityFrontier(resolution, agent_radius=agent, seed=seed + FALLBACK_SEED, backend=cfg.backend)
     choice = torch.Generator().manual_seed(seed + CHOICE_SEED)
+    steps = math.ceil(cfg.env.max_steps / base)  # outer steps of the pipeline per episode
     periods = math.ceil(cfg.env.max_steps / cfg.planner.goal_period)
     writer = PairWriter(path.parent / path.name, pairs, cfg.mapping.local_size)
     bar = tqdm(total=pairs, desc=f"pairs {split}", unit="pair", disable=not progress)
@@ -433,8 +479,10 @@ def collect_pairs(
     try:
         while not writer.full:
             td = env.reset()
-            explorer = draw_explorers(num_envs, frontier_fraction, choice)
-            use_frontier = (explorer == 0).to(td.device)
+            explorer = draw_explorers(num_envs, frontier_fraction, choice, utility_fraction)
+            ratio = (choices // base)[torch.randint(len(choices), (num_envs,), generator=choice)]
+            if not period_choices:  # the two-explorer collections' draws, unchanged
+                ratio = torch.ones(num_envs, dtype=torch.int64)
             info = dict(
                 scene=env.base_env.scene_idx.cpu().clone(),
                 episode=torch.arange(episodes, episodes + num_envs),
@@ -443,13 +491,24 @@ def collect_pairs(
             episodes += num_envs
             # Map origins are whole cells (x, y metres): the house-grid (row, col) of map cell (0, 0).
             info["origin_cell"] = torch.round(full_maps(env).origin / resolution).long().flip(-1)
-            for period in range(0 if include_reset else 1, periods + 1):
-                if period > 0:
-                    goal_f = frontier(td)["goal"].clone()
-                    goal_r = random(td)["goal"]
-                    td.set("goal", torch.where(use_frontier[:, None], goal_f, goal_r))
+            goal = torch.zeros(num_envs, 2, device=td.device)
+            for step in range(0, steps + 1):
+                due = (step % ratio) == 0  # envs whose period ends now (all at the reset)
+                if step > 0:
+                    start = ((step - 1) % ratio) == 0  # envs whose period starts at this outer step
+                    if bool(start.any()):
+                        new = _goals(td, explorer, frontier, random, utility)
+                        goal = torch.where(start.to(td.device)[:, None], new, goal)
+                    td.set("goal", goal.clone())
                     td = env.step(td)["next"]
-                chunk = make_pairs(td, full_maps(env).ground_truth, period=period, **info)
+                if step == 0 and not include_reset:
+                    continue
+                if not bool(due.any()):
+                    continue
+                period = step // ratio
+                chunk = make_pairs(td, full_maps(env).ground_truth, period=0, **info)
+                chunk.set("period", period)
+                chunk = chunk[due]
                 take = writer.write(chunk)
                 counts += torch.bincount(chunk["explorer"][:take].long(), minlength=len(EXPLORERS))
                 unseen_cells += int(chunk["unseen"][:take].sum())
@@ -462,9 +521,20 @@ def collect_pairs(
     size = cfg.mapping.local_size
     meta["explorers"]["pairs"] = dict(zip(EXPLORERS, counts.tolist(), strict=True))
     meta["episodes"] = episodes
-    meta["periods_per_episode"] = periods
+    meta["periods_per_episode"] = periods  # at cfg.planner.goal_period
     meta["unseen_fraction"] = unseen_cells / (pairs * size * size)
     return writer.finish(meta)
+
+
+def _goals(td: TensorDictBase, explorer: torch.Tensor, frontier, random, utility) -> torch.Tensor:
+    """(N, 2) goals: each env's explorer's (:data:`EXPLORERS` ids), each explorer run on the whole batch."""
+    ids = explorer.to(td.device)[:, None]
+    goal = random(td)["goal"].clone()
+    if bool((ids == 0).any()):
+        goal = torch.where(ids == 0, frontier(td)["goal"].clone(), goal)
+    if bool((ids == 2).any()):
+        goal = torch.where(ids == 2, utility(td)["goal"].clone(), goal)
+    return goal
 
 
 def dataset_key(meta: dict[str, Any]) -> str:
@@ -477,17 +547,35 @@ def dataset_key(meta: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(meta, sort_keys=True).encode()).hexdigest()[:12]
 
 
-def ensure_pairs(cfg: RunConfig, data: DataConfig, split: str, progress: bool = True) -> Path:
-    """The dataset of ``split`` (train or val) that ``data`` describes: reused if cached, else collected.
+def shard_sizes(pairs: int, shards: int) -> list[int]:
+    """Pairs per shard: ``pairs // shards``, the first ``pairs % shards`` one more.
+
+    Examples:
+        >>> shard_sizes(10, 3)
+        [4, 3, 3]
+    """
+    return [pairs // shards + (k < pairs % shards) for k in range(shards)]
+
+
+def ensure_pairs(
+    cfg: RunConfig, data: DataConfig, split: str, progress: bool = True, shard: int = 0
+) -> Path:
+    """The dataset of ``split`` (train, val or test) that ``data`` describes: reused if cached, else made.
 
     Datasets live at ``<data.cache_dir>/<split>-<pairs>-<key>``, ``key`` hashing :func:`collection_meta` (the
     env, mapping and planner config with the noise, the generator version, the collection settings), so a
-    changed noise model or house generator never reuses stale pairs.
+    changed noise model or house generator never reuses stale pairs. ``shard`` k < ``data.train_shards``
+    picks one train shard (its share of the pairs, seed ``data.seed + k * SHARD_SEED``).
     """
-    if split not in ("train", "val"):
-        raise ValueError(f"split must be 'train' or 'val'; got {split!r}")
-    pairs = data.train_pairs if split == "train" else data.val_pairs
-    scenes = data.train_scenes if split == "train" else data.val_scenes
+    if split not in ("train", "val", "test"):
+        raise ValueError(f"split must be 'train', 'val' or 'test'; got {split!r}")
+    if not 0 <= shard < (data.train_shards if split == "train" else 1):
+        top = data.train_shards if split == "train" else 1
+        raise ValueError(f"shard must lie in [0, {top}); got {shard}")
+    pairs = {"train": data.train_pairs, "val": data.val_pairs, "test": data.test_pairs}[split]
+    scenes = {"train": data.train_scenes, "val": data.val_scenes, "test": data.test_scenes}[split]
+    if split == "train":
+        pairs = shard_sizes(pairs, data.train_shards)[shard]
     kw = dict(
         split=split,
         pairs=pairs,
@@ -495,7 +583,9 @@ def ensure_pairs(cfg: RunConfig, data: DataConfig, split: str, progress: bool = 
         num_scenes=scenes,
         frontier_fraction=data.frontier_fraction,
         include_reset=data.include_reset,
-        seed=data.seed,
+        seed=data.seed + shard * SHARD_SEED,
+        utility_fraction=data.utility_fraction,
+        period_choices=tuple(data.period_choices),
     )
     path = Path(data.cache_dir) / f"{split}-{pairs}-{dataset_key(collection_meta(cfg, **kw))}"
     if (path / "meta.json").exists():

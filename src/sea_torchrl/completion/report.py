@@ -24,14 +24,14 @@ from sea_torchrl.completion.evaluation import (
     expected_calibration_error,
     reliability,
 )
+from sea_torchrl.completion.house_stats import HouseCounts, bootstrap
 from sea_torchrl.models.completion_ops import accuracy_target, complete, completion_loss, confidence_loss
-from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet
 
 
 @torch.no_grad()
 def score_pairs(
-    completion: CompletionNet,
-    confidence: ConfidenceNet | None,
+    completion: torch.nn.Module,
+    confidence: torch.nn.Module | None,
     pairs: TensorDictBase,
     *,
     batch_size: int,
@@ -39,6 +39,7 @@ def score_pairs(
     class_counts: torch.Tensor | None = None,
     baselines: bool = False,
     progress: bool = False,
+    exact_labels: bool = False,
 ) -> dict[str, Any]:
     """Run the nets (and, with ``baselines``, the two baselines) over ``pairs``; counts on the unseen cells.
 
@@ -53,12 +54,17 @@ def score_pairs(
         class_counts: (C,) train counts for the most-frequent baseline (required with ``baselines``).
         baselines: also score :func:`most_frequent_fill` and :func:`nearest_label_fill`.
         progress: show a tqdm bar.
+        exact_labels: feed the true class on observed cells (the recipe's ``exact_labels`` diagnostic; the
+            baselines read the same input).
 
     Returns:
         ``cm``: {predictor: (C, C) int64 confusion matrix on unseen cells}; ``loss``: completion loss per
         unseen cell; with confidence, ``conf`` (K,) float32 sigmoid confidences and ``correct`` (K,) bool on
-        the unseen cells, and ``confidence_loss``.
+        the unseen cells, and ``confidence_loss``; ``houses``, a :class:`HouseCounts` when the pairs carry
+        ``scene`` (per-house confusion matrices and confidence histograms, for the bootstrap).
     """
+    from sea_torchrl.completion.trainer import exact_inputs  # the recipe's diagnostic input, one definition
+
     if baselines and class_counts is None:
         raise ValueError("baselines need the train class_counts")
     nets = [n for n in (completion, confidence) if n is not None]
@@ -70,29 +76,43 @@ def score_pairs(
     conf, correct = [], []
     loss_sum, conf_loss_sum, cells = 0.0, 0.0, 0
     total = pairs.batch_size[0]
+    houses = HouseCounts() if "scene" in pairs else None
+    shared = confidence is not None and getattr(confidence, "shares_trunk", False)
     for start in tqdm(
         range(0, total, batch_size), desc="evaluate", unit="batch", disable=not progress, leave=False
     ):
         part = pairs[start : start + batch_size]
         m_proj, truth, unseen = (part.get(k).to(device) for k in ("m_proj", "truth", "unseen"))
-        m_pred = completion(m_proj)
+        if exact_labels:
+            m_proj = exact_inputs(m_proj, truth)
+        if shared:
+            m_pred, logits = completion.forward_joint(m_proj)  # one trunk pass for both
+        else:
+            m_pred = completion(m_proj)
         n = int(unseen.sum())
         loss_sum += float(completion_loss(m_pred, m_proj, truth)) * n
         cells += n
-        cm["completion"] += confusion_matrix(complete(m_proj, m_pred), truth, unseen)
+        filled = {"completion": complete(m_proj, m_pred)}
         if baselines:
-            cm["most_frequent"] += confusion_matrix(most_frequent_fill(m_proj, class_counts), truth, unseen)
-            filled = nearest_label_fill(m_proj.cpu()).to(device)
-            cm["nearest_label"] += confusion_matrix(filled, truth, unseen)
+            filled["most_frequent"] = most_frequent_fill(m_proj, class_counts)
+            filled["nearest_label"] = nearest_label_fill(m_proj.cpu()).to(device)
+        for name, pred in filled.items():
+            cm[name] += confusion_matrix(pred, truth, unseen)
+            if houses is not None:
+                houses.add_predictions(name, pred, truth, unseen, part.get("scene"))
         if confidence is not None:
-            logits = confidence(m_pred, m_proj)
+            if not shared:
+                logits = confidence(m_pred, m_proj)
             target = accuracy_target(m_pred, truth)
             conf_loss_sum += float(confidence_loss(logits, target, unseen)) * n
-            conf.append(torch.sigmoid(logits)[unseen].float().cpu())
+            sig = torch.sigmoid(logits)
+            conf.append(sig[unseen].float().cpu())
             correct.append(target[unseen].cpu())
+            if houses is not None:
+                houses.add_confidence(sig, filled["completion"], truth, unseen, part.get("scene"))
     for n, mode in zip(nets, modes, strict=True):
         n.train(mode)
-    out: dict[str, Any] = {"cm": cm, "loss": loss_sum / max(cells, 1), "cells": cells}
+    out: dict[str, Any] = {"cm": cm, "loss": loss_sum / max(cells, 1), "cells": cells, "houses": houses}
     if confidence is not None:
         out["conf"] = torch.cat(conf) if conf else torch.zeros(0)
         out["correct"] = torch.cat(correct) if correct else torch.zeros(0, dtype=torch.bool)
@@ -111,12 +131,19 @@ def finite(value: Any) -> Any:
     return value
 
 
-def final_report(scored: dict[str, Any], class_counts: torch.Tensor) -> dict[str, Any]:
-    """The val metrics of :func:`score_pairs` with baselines: per predictor accuracy, IoUs; AUROC, ECE."""
+def final_report(
+    scored: dict[str, Any], class_counts: torch.Tensor, resolution: float = 0.0375
+) -> dict[str, Any]:
+    """The val metrics of :func:`score_pairs` with baselines: per predictor accuracy, IoUs; AUROC, ECE; and,
+    when the pairs carried houses, ``bootstrap``: every figure with its 95 % interval over houses
+    (:func:`~sea_torchrl.completion.house_stats.bootstrap`; ``resolution`` m per cell for the areas)."""
     conf, correct = scored["conf"], scored["correct"]
     top = int(torch.argmax(class_counts))
+    houses = scored.get("houses")
+    boot = bootstrap(houses, resolution) if houses is not None and houses.pairs.sum() > 0 else None
     return finite(
         {
+            "bootstrap": boot,
             "unseen_cells": scored["cells"],
             "completion_loss": scored["loss"],
             "predictors": {k: completion_scores(cm) for k, cm in scored["cm"].items()},
@@ -132,15 +159,37 @@ def final_report(scored: dict[str, Any], class_counts: torch.Tensor) -> dict[str
     )
 
 
+#: Classes of the building itself; every other non-void class counts as furniture (issue 15's "non-zero
+#: IoU for at least six furniture classes").
+STRUCTURE: frozenset[str] = frozenset(
+    ("void", "wall", "floor", "door", "window", "stairs", "ceiling", "column", "beam", "railing")
+)
+
+
+def furniture_with_iou(class_iou: list[float | None]) -> list[str]:
+    """Names of the furniture classes (not :data:`STRUCTURE`) whose IoU is above 0."""
+    return [n for n, v in zip(CLASS_NAMES, class_iou, strict=True) if n not in STRUCTURE and v]
+
+
 def summary(report: dict[str, Any]) -> dict[str, Any]:
     """The headline numbers of :func:`final_report` (for the checkpoint's meta)."""
     p = report["predictors"]
-    return {
+    out = {
         "val_unseen_accuracy": {k: v["accuracy"] for k, v in p.items()},
         "val_mean_iou": {k: v["mean_iou"] for k, v in p.items()},
         "confidence_auroc": report["confidence"]["auroc"],
         "confidence_ece": report["confidence"]["ece"],
+        "furniture_classes_with_iou": furniture_with_iou(p["completion"]["class_iou"]),
     }
+    b = report.get("bootstrap")
+    if b:
+        out["bootstrap"] = {
+            "houses": b["houses"],
+            "auroc": b["auroc"],
+            "accuracy_gap": b["accuracy_gap"],
+            "best_trivial": b["best_trivial"],
+        }
+    return out
 
 
 def markdown(report: dict[str, Any], *, title: str, timings: dict[str, Any]) -> str:
@@ -176,6 +225,37 @@ def markdown(report: dict[str, Any], *, title: str, timings: dict[str, Any]) -> 
     for i, name in enumerate(CLASS_NAMES):
         if present[i]:
             lines.append(f"| {name} | " + " | ".join(num(v["class_iou"][i]) for v in p.values()) + " |")
+    b = report.get("bootstrap")
+    if b:
+        iv = lambda d, f=".3f": f"{num(d['value'], f)} [{num(d['low'], f)}, {num(d['high'], f)}]"  # noqa: E731
+        lines += [
+            "",
+            f"Bootstrap over {b['houses']} houses ({b['resamples']} resamples), value [95 % interval]:",
+            "",
+            f"- confidence AUROC (binned, 1000 bins): {iv(b['auroc'])}",
+        ]
+        for k, d in b["accuracy"].items():
+            lines.append(f"- unseen-cell accuracy, {label.get(k, k)}: {iv(d)}")
+        if b["accuracy_gap"]:
+            gap = iv(b["accuracy_gap"])
+            lines.append(f"- completion minus best trivial fill ({b['best_trivial']}): {gap}")
+        lines += ["", "| class | completion IoU [95 %] |", "|---|---:|"]
+        ci = b["iou"]["completion"]
+        for i, name in enumerate(CLASS_NAMES):
+            if present[i]:
+                one = {k: ci[k][i] for k in ("value", "low", "high")}
+                lines.append(f"| {name} | {iv(one)} |")
+        lines += [
+            "",
+            "Decoding threshold: non-void unseen cells written, precision and area per pair",
+            "",
+            "| min_confidence | precision [95 %] | m^2 per pair [95 %] |",
+            "|---:|---:|---:|",
+        ]
+        for j, t in enumerate(b["thresholds"]):
+            pr = {k: b["precision"][k][j] for k in ("value", "low", "high")}
+            ar = {k: b["area_per_pair"][k][j] for k in ("value", "low", "high")}
+            lines.append(f"| {t:.2f} | {iv(pr)} | {iv(ar, '.2f')} |")
     lines += ["", "| phase | seconds | calls |", "|---|---:|---:|"]
     lines += [f"| {k} | {v['seconds']:.1f} | {v['calls']} |" for k, v in timings.items()]
     return "\n".join(lines) + "\n"

@@ -54,6 +54,7 @@ from sea_torchrl.completion.evaluation import (
 from sea_torchrl.completion.report import final_report, finite, markdown, score_pairs, summary
 from sea_torchrl.config import RunConfig, check
 from sea_torchrl.models.completion_ops import accuracy_target, completion_loss, confidence_loss
+from sea_torchrl.models.completion_v2 import V2_PRESETS, V2_SIZE_MULTIPLE, CompletionNetV2, TrunkConfidence
 from sea_torchrl.models.resnet_fcn import PRESETS, SIZE_MULTIPLE, CompletionNet, ConfidenceNet
 from sea_torchrl.runs import (
     LOGGERS,
@@ -75,17 +76,23 @@ PHASES: tuple[str, str] = ("completion", "confidence")
 SCHEDULES: tuple[str, ...] = ("cosine", "constant")
 #: The final network pair inside a run folder (with its JSON sidecar).
 CHECKPOINT_FILE = "completion.pt"
+#: Answers to class imbalance (:func:`~sea_torchrl.models.completion_ops.completion_loss`): plain cross
+#: entropy, class-weighted cross entropy, focal loss.
+LOSSES: tuple[str, ...] = ("ce", "weighted", "focal")
+#: Every preset the recipe can build: v1's ResNet FCN pair, v2's one-trunk net.
+ALL_PRESETS: tuple[str, ...] = (*PRESETS, *V2_PRESETS)
 
 
 @dataclass
 class ModelConfig:
     """The two networks (:mod:`sea_torchrl.models.resnet_fcn`)."""
 
-    preset: str = "default"  # FCN size, one of PRESETS: default (CPU minutes) or sscnav (SSCNav's depth, GPU)
-    with_proj: bool = True  # the confidence net also reads the one-hot m_proj (SSCNav's 82 input channels)
+    # unet8 / unet8_wide: v2, one trunk with features at M/8 and a confidence head; default / sscnav: v1 pair
+    preset: str = "unet8"
+    with_proj: bool = True  # v1: the confidence net also reads the one-hot m_proj (SSCNav's 82 channels)
 
     def __post_init__(self) -> None:
-        check(self.preset in PRESETS, f"preset must be one of {tuple(PRESETS)}; got {self.preset!r}")
+        check(self.preset in ALL_PRESETS, f"preset must be one of {ALL_PRESETS}; got {self.preset!r}")
         check(isinstance(self.with_proj, bool), f"with_proj must be true or false; got {self.with_proj!r}")
 
 
@@ -101,8 +108,21 @@ class OptimConfig:
     weight_decay: float = 0.0  # Adam L2 weight decay of both nets
     schedule: str = "cosine"  # learning rate over each phase: cosine (from lr down towards 0) or constant
     augment: bool = True  # apply one random symmetry of the square (rotation, mirror) per minibatch
+    # train on one random crop x crop window of the maps per minibatch (0 = whole maps): the nets are fully
+    # convolutional, a 64-cell crop costs a quarter of a 128-cell map; evaluation always sees whole maps
+    crop: int = 0
+    loss: str = "weighted"  # class imbalance: ce (plain), weighted (class weights), focal (focal loss)
+    weight_power: float = 0.5  # weighted: weight (median frequency / frequency)^power, clipped to [0.1, 10]
+    focal_gamma: float = 2.0  # focal: the exponent gamma of (1 - p_truth)^gamma
 
     def __post_init__(self) -> None:
+        check(self.loss in LOSSES, f"loss must be one of {LOSSES}; got {self.loss!r}")
+        check(
+            isinstance(self.crop, int) and self.crop >= 0 and self.crop % V2_SIZE_MULTIPLE == 0,
+            f"crop must be 0 or a positive multiple of {V2_SIZE_MULTIPLE} (cells); got {self.crop!r}",
+        )
+        check(self.weight_power >= 0, f"weight_power must be >= 0; got {self.weight_power!r}")
+        check(self.focal_gamma >= 0, f"focal_gamma must be >= 0; got {self.focal_gamma!r}")
         check(
             isinstance(self.batch_size, int) and self.batch_size >= 2,
             f"batch_size must be an int >= 2 (batch norm needs 2 maps); got {self.batch_size!r}",
@@ -133,6 +153,12 @@ class CompletionRecipe:
     progress: bool = True  # show tqdm progress bars
     stop_after: int = 0  # stop as if killed after this many steps of this process (tests resume); 0 = never
     export: str = ""  # also save the final pair to this .pt path (e.g. the package's default); "" = no
+    # diagnostic: feed the nets the true class on every observed cell (train and val) instead of the noisy
+    # label; how much of the gap is input noise (issue 15)
+    exact_labels: bool = False
+    # also collect the test pairs (data.test_pairs from data.test_scenes houses) and report on them once,
+    # in test_report.md and metrics.json's "test": the final figures, never for choosing
+    test: bool = False
 
     def __post_init__(self) -> None:
         check(self.name == "completion", f"name must be 'completion' for this recipe; got {self.name!r}")
@@ -143,6 +169,10 @@ class CompletionRecipe:
             value = getattr(self, name)
             check(isinstance(value, int) and value >= 1, f"{name} must be an int >= 1; got {value!r}")
         check(self.logger in LOGGERS, f"logger must be one of {LOGGERS}; got {self.logger!r}")
+        check(
+            isinstance(self.exact_labels, bool),
+            f"exact_labels must be true or false; got {self.exact_labels!r}",
+        )
         check(
             self.export == "" or self.export.endswith(".pt"),
             f"export must be '' or a path ending in .pt; got {self.export!r}",
@@ -156,9 +186,10 @@ class CompletionRecipe:
     def check_run(self, cfg: RunConfig) -> None:
         """Checks that involve the rest of the run config (called by ``TrainConfig``)."""
         m = cfg.mapping.local_size
+        multiple = V2_SIZE_MULTIPLE if self.model.preset in V2_PRESETS else SIZE_MULTIPLE
         check(
-            m % SIZE_MULTIPLE == 0,
-            f"mapping.local_size must be a multiple of {SIZE_MULTIPLE} for the completion networks; got {m}",
+            m % multiple == 0,
+            f"mapping.local_size must be a multiple of {multiple} for the {self.model.preset} nets; got {m}",
         )
 
 
@@ -174,6 +205,21 @@ def symmetry(maps: tuple[torch.Tensor, ...], rotations: int, mirror: bool) -> tu
     """
     out = tuple(torch.rot90(m, rotations, dims=(-2, -1)) for m in maps)
     return tuple(m.flip(-1) for m in out) if mirror else out
+
+
+def random_crop(
+    maps: tuple[torch.Tensor, ...], size: int, generator: torch.Generator
+) -> tuple[torch.Tensor, ...]:
+    """The same random ``size x size`` window of each (B, M, M) map (one corner per minibatch).
+
+    Examples:
+        >>> m = torch.arange(16).view(1, 4, 4)
+        >>> random_crop((m,), 2, torch.Generator().manual_seed(0))[0].shape
+        torch.Size([1, 2, 2])
+    """
+    m = maps[0].shape[-1]
+    r, c = (int(v) for v in torch.randint(m - size + 1, (2,), generator=generator))
+    return tuple(x[..., r : r + size, c : c + size] for x in maps)
 
 
 def draw_symmetry(generator: torch.Generator) -> tuple[int, bool]:
@@ -198,15 +244,53 @@ def learning_rate(base: float, step: int, total: int, schedule: str) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * step / max(total, 1)))
 
 
+def exact_inputs(m_proj: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+    """The exact-label diagnostic's input: the true class on every observed cell of ``m_proj`` (the noisy
+    label kept where the truth is void, so the unseen mask is unchanged).
+
+    Examples:
+        >>> u8 = torch.uint8
+        >>> exact_inputs(torch.tensor([[[0, 5, 5]]], dtype=u8), torch.tensor([[[2, 3, 0]]], dtype=u8))
+        tensor([[[0, 3, 5]]], dtype=torch.uint8)
+    """
+    return torch.where((m_proj != 0) & (truth != 0), truth, m_proj)
+
+
+def class_weights(counts: torch.Tensor, power: float) -> torch.Tensor:
+    """(C,) float32 weights ``(median present frequency / frequency)^power`` clipped to [0.1, 10]; classes
+    absent from ``counts`` get weight 1 (they never appear as a target).
+
+    Args:
+        counts: (C,) int64 unseen-cell class counts of the train truth.
+        power: 0 gives all ones (plain cross entropy); 0.5 the square root of median-frequency balancing
+            (Eigen and Fergus, 2015: power 1).
+
+    Examples:
+        >>> class_weights(torch.tensor([100, 25, 0, 4]), 0.5)
+        tensor([0.5000, 1.0000, 1.0000, 2.5000])
+    """
+    present = counts > 0
+    freq = counts.double() / counts.sum().clamp(min=1)
+    median = freq[present].median() if bool(present.any()) else torch.tensor(1.0, dtype=torch.float64)
+    w = torch.where(present, (median / freq.clamp(min=1e-12)) ** power, 1.0)
+    return w.clamp(0.1, 10.0).float()
+
+
 def completion_step(
-    completion: CompletionNet, optimizer: torch.optim.Optimizer, m_proj: torch.Tensor, truth: torch.Tensor
+    completion: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    m_proj: torch.Tensor,
+    truth: torch.Tensor,
+    weight: torch.Tensor | None = None,
+    gamma: float = 0.0,
 ) -> float:
     """One Adam step of the completion net on a minibatch; returns the loss (nats per unseen cell).
 
     Args:
         m_proj, truth: (B, M, M) uint8 on the net's device.
+        weight, gamma: :func:`~sea_torchrl.models.completion_ops.completion_loss`'s imbalance options.
     """
-    loss = completion_loss(completion(m_proj), m_proj, truth)
+    loss = completion_loss(completion(m_proj), m_proj, truth, weight=weight, gamma=gamma)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
@@ -220,10 +304,17 @@ def confidence_step(
     m_proj: torch.Tensor,
     truth: torch.Tensor,
 ) -> float:
-    """One Adam step of the confidence net (completion frozen, in eval mode); returns the loss (nats/cell)."""
-    with torch.no_grad():
-        m_pred = completion(m_proj)
-    logits = confidence(m_pred, m_proj)
+    """One Adam step of the confidence net (completion frozen, in eval mode); returns the loss (nats/cell).
+
+    With a shared trunk (:class:`~sea_torchrl.models.completion_v2.TrunkConfidence`) only the head learns:
+    it reads detached trunk features, and the trunk's parameters have ``requires_grad`` off.
+    """
+    if getattr(confidence, "shares_trunk", False):
+        m_pred, logits = completion.forward_joint(m_proj)
+    else:
+        with torch.no_grad():
+            m_pred = completion(m_proj)
+        logits = confidence(m_pred, m_proj)
     loss = confidence_loss(logits, accuracy_target(m_pred, truth), m_proj == 0)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
@@ -247,12 +338,27 @@ class TrainState:
 def make_nets(
     model: ModelConfig, seed: int, device: str | torch.device
 ) -> tuple[CompletionNet, ConfidenceNet]:
-    """Both nets, initialised from ``seed`` without touching the global RNG."""
+    """Both nets, initialised from ``seed`` without touching the global RNG.
+
+    A v2 preset gives a :class:`CompletionNetV2` and its :class:`TrunkConfidence` (no weights of its own).
+    """
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
+        if model.preset in V2_PRESETS:
+            completion = CompletionNetV2(model.preset).to(device)
+            return completion, TrunkConfidence(completion)
         completion = CompletionNet(model.preset)
         confidence = ConfidenceNet(model.preset, with_proj=model.with_proj)
     return completion.to(device), confidence.to(device)
+
+
+def trainable(
+    completion: torch.nn.Module, confidence: torch.nn.Module, phase: str
+) -> list[torch.nn.Parameter]:
+    """The parameters a phase's optimiser moves (a shared trunk's head only in the confidence phase)."""
+    if getattr(confidence, "shares_trunk", False):
+        return completion.trunk_parameters() if phase == "completion" else list(completion.conf.parameters())
+    return list((completion if phase == "completion" else confidence).parameters())
 
 
 def save_state(
@@ -303,6 +409,8 @@ NON_RESULT_KEYS = (
     "recipe.export",
     "completion.enabled",  # the pipeline's use of a checkpoint: collection turns it off, training ignores it
     "completion.checkpoint",
+    "completion.min_confidence",
+    "recipe.test",  # the test report reads the trained nets; it changes nothing they learn
 )
 
 
@@ -322,6 +430,7 @@ class Trainer:
     logger: Any = None
     bar: Any = None
     stop: StopAfter | None = None
+    weight: torch.Tensor | None = None  # class weights of the weighted loss, None otherwise
 
     def save(self, state: TrainState) -> None:
         save_state(self.state_path, state, self.nets, self.optimizers, self.generator, self.fingerprint)
@@ -344,23 +453,31 @@ def train_epoch(t: Trainer, state: TrainState) -> list[float]:
     if state.perm is None:
         state.perm = torch.randperm(pairs, generator=t.generator)
     completion, confidence = t.nets["completion"], t.nets["confidence"]
+    shared = getattr(confidence, "shares_trunk", False)
     if phase == "completion":
         completion.train().requires_grad_(True)
     else:
         completion.eval().requires_grad_(False)
         confidence.train()
+        if shared:
+            completion.conf.requires_grad_(True)
     losses, window = [], []
     for i in range(state.position, steps):
         batch = t.train[state.perm[i * b : (i + 1) * b]]
         maps = tuple(batch.get(k).to(t.device) for k in ("m_proj", "truth"))
+        if r.exact_labels:
+            maps = (exact_inputs(*maps), maps[1])
         if r.optim.augment:
             maps = symmetry(maps, *draw_symmetry(t.generator))
+        if r.optim.crop and r.optim.crop < maps[0].shape[-1]:
+            maps = random_crop(maps, r.optim.crop, t.generator)
         m_proj, truth = (m.contiguous() for m in maps)
         lr = learning_rate(base, state.epoch * steps + i, epochs * steps, r.optim.schedule)
         for group in optimizer.param_groups:
             group["lr"] = lr
         if phase == "completion":
-            loss = completion_step(completion, optimizer, m_proj, truth)
+            gamma = r.optim.focal_gamma if r.optim.loss == "focal" else 0.0
+            loss = completion_step(completion, optimizer, m_proj, truth, t.weight, gamma)
         else:
             loss = confidence_step(completion, confidence, optimizer, m_proj, truth)
         state.position, state.step = i + 1, state.step + 1
@@ -385,7 +502,8 @@ def evaluate(t: Trainer, val: TensorDictBase, phase: str, step: int) -> dict[str
     """Val metrics while training: completion accuracy and loss; in the confidence phase AUROC and ECE too."""
     confidence = t.nets["confidence"] if phase == "confidence" else None
     s = score_pairs(
-        t.nets["completion"], confidence, val, batch_size=t.recipe.eval_batch_size, device=t.device
+        t.nets["completion"], confidence, val, batch_size=t.recipe.eval_batch_size, device=t.device,
+        exact_labels=t.recipe.exact_labels,
     )
     cm = s["cm"]["completion"]
     out = {"val/completion_accuracy": completion_scores(cm)["accuracy"], "val/completion_loss": s["loss"]}
@@ -419,21 +537,36 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
     timings = Timings()
     r = recipe
     with timings("collect"):
-        train_path = ensure_pairs(cfg, r.data, "train", progress=r.progress)
+        train_paths = [
+            ensure_pairs(cfg, r.data, "train", progress=r.progress, shard=k)
+            for k in range(r.data.train_shards)
+        ]
         val_path = ensure_pairs(cfg, r.data, "val", progress=r.progress)
-    train, train_meta = load_pairs(train_path)
+    shards = [load_pairs(p) for p in train_paths]
+    train_path, train_meta = train_paths[0], shards[0][1]
+    if len(shards) == 1:
+        train = shards[0][0].select("m_proj", "truth", "unseen")
+    else:  # in memory: 3 bytes per cell, 50 kB per 128 x 128 pair
+        train = torch.cat([s.select("m_proj", "truth", "unseen").to_tensordict() for s, _ in shards], 0)
+        parts = [{"path": str(p), **m} for p, (_, m) in zip(train_paths, shards, strict=True)]
+        train_meta = {**train_meta, "pairs": train.batch_size[0], "shards": parts}
     val, val_meta = load_pairs(val_path)
-    train = train.select("m_proj", "truth", "unseen")
     completion, confidence = make_nets(r.model, cfg.seed, cfg.device)
     nets = {"completion": completion, "confidence": confidence}
     optimizers = {
         "completion": torch.optim.Adam(
-            completion.parameters(), lr=r.optim.lr, weight_decay=r.optim.weight_decay
+            trainable(completion, confidence, "completion"), lr=r.optim.lr, weight_decay=r.optim.weight_decay
         ),
         "confidence": torch.optim.Adam(
-            confidence.parameters(), lr=r.optim.confidence_lr, weight_decay=r.optim.weight_decay
+            trainable(completion, confidence, "confidence"),
+            lr=r.optim.confidence_lr,
+            weight_decay=r.optim.weight_decay,
         ),
     }
+    class_counts = unseen_class_counts(train)
+    weight = None
+    if r.optim.loss == "weighted":
+        weight = class_weights(class_counts, r.optim.weight_power).to(cfg.device)
     generator = torch.Generator().manual_seed(cfg.seed)
     config = {**asdict(cfg), "recipe": asdict(r), "out_dir": str(out)}
     state_path, fp = out / STATE_FILE, fingerprint(config, NON_RESULT_KEYS)
@@ -444,7 +577,7 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
     total = sum(epochs) * (train.batch_size[0] // r.optim.batch_size)
     bar = tqdm(total=total, initial=state.step, desc="train", unit="step", disable=not r.progress)
     stop = StopAfter(r.stop_after)
-    t = Trainer(nets, optimizers, generator, train, r, cfg.device, state_path, fp, logger, bar, stop)
+    t = Trainer(nets, optimizers, generator, train, r, cfg.device, state_path, fp, logger, bar, stop, weight)
     try:
         while not state.done:
             if state.epoch >= epochs[state.phase]:
@@ -466,7 +599,6 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
     finally:
         bar.close()
     with timings("report"):
-        class_counts = unseen_class_counts(train)
         scored = score_pairs(
             completion,
             confidence,
@@ -476,13 +608,19 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
             class_counts=class_counts,
             baselines=True,
             progress=r.progress,
+            exact_labels=r.exact_labels,
         )
-        report = final_report(scored, class_counts)
+        report = final_report(scored, class_counts, cfg.env.house.resolution)
     with timings("log"):
         headline = summary(report)
         log_scalars(
             logger,
-            {f"final/{k}_{p}": v for k, d in headline.items() if isinstance(d, dict) for p, v in d.items()},
+            {
+                f"final/{k}_{p}": v
+                for k, d in headline.items()
+                if isinstance(d, dict) and k != "bootstrap"
+                for p, v in d.items()
+            },
             state.step,
         )
         log_scalars(
@@ -520,4 +658,28 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
     write_json(out / "metrics.json", result)
     write_text(out / "report.md", markdown(report, title=f"recipe={r.name} seed={cfg.seed}: {out}",
                                            timings=result["timings"]))
+    if r.test:
+        result["test"] = test_report(cfg, r, completion, confidence, class_counts, out)
+        write_json(out / "metrics.json", result)
     return result
+
+
+def test_report(
+    cfg: RunConfig,
+    recipe: CompletionRecipe,
+    completion: torch.nn.Module,
+    confidence: torch.nn.Module,
+    class_counts: torch.Tensor,
+    out: Path,
+) -> dict[str, Any]:
+    """Score the trained pair once on the test pairs (collected if needed): ``out/test_report.md``."""
+    path = ensure_pairs(cfg, recipe.data, "test", progress=recipe.progress)
+    test, meta = load_pairs(path)
+    scored = score_pairs(
+        completion, confidence, test, batch_size=recipe.eval_batch_size, device=cfg.device,
+        class_counts=class_counts, baselines=True, progress=recipe.progress, exact_labels=recipe.exact_labels,
+    )
+    report = final_report(scored, class_counts, cfg.env.house.resolution)
+    title = f"TEST pairs ({meta['pairs']} from {meta['num_scenes']} test houses), recipe={recipe.name}: {out}"
+    write_text(out / "test_report.md", markdown(report, title=title, timings={}))
+    return {"path": str(path), "pairs": meta["pairs"], "summary": summary(report), "report": report}

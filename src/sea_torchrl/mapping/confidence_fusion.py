@@ -162,11 +162,17 @@ def fuse_confidence(
     m_conf: torch.Tensor,
     corner: torch.Tensor,
     envs: torch.Tensor | None = None,
+    min_confidence: float = 0.0,
 ) -> torch.Tensor:
     """Confidence-aware accumulation of one local map per env, in place: keep the higher confidence.
 
-    On each env's window: ``mask_conf = level(m_conf) > confidence`` (strictly: ties keep the earlier label),
-    ``confidence = max(confidence, level(m_conf))``, ``guess = m_cmplt`` where ``mask_conf``.
+    On each env's window: ``mask_conf = level(m_conf) > confidence`` (strictly: ties keep the earlier label)
+    and ``m_conf >= min_confidence``, ``confidence = max(confidence, level(m_conf))`` where ``mask_conf``,
+    ``guess = m_cmplt`` where ``mask_conf``.
+
+    **The decoding rule** (``min_confidence``, ``completion.min_confidence``): a cell predicted with a
+    confidence below the threshold is not written, so it stays unknown in M_cmplt unless an earlier, more
+    confident prediction filled it. Observed cells carry confidence 1 and are always written.
 
     Args:
         guess: (N, F, F) uint8 contiguous, completed classes of the covered cells; updated in place.
@@ -177,6 +183,7 @@ def fuse_confidence(
             (``agent_cell - agent_local_cell``).
         envs: optional (K,) int64, distinct, the env of each local map (a partial reset fuses only its envs,
             without gathering their full maps); default ``0..N-1``.
+        min_confidence: in [0, 1], the decoding threshold; 0 writes every cell (the rule before it).
 
     Returns:
         mask_conf: (K, M, M) bool, the local cells that were stitched.
@@ -201,6 +208,10 @@ def fuse_confidence(
         raise ValueError(f"m_conf must have m_cmplt's shape {tuple(m_cmplt.shape)}; got {_describe(m_conf)}")
     if not isinstance(corner, torch.Tensor) or corner.shape[:1] != (k,):
         raise ValueError(f"corner must be ({k}, 2); got {_describe(corner)}")
+    if isinstance(min_confidence, bool) or not (
+        isinstance(min_confidence, (int, float)) and 0.0 <= min_confidence <= 1.0
+    ):
+        raise ValueError(f"min_confidence must be a number in [0, 1]; got {min_confidence!r}")
     if envs is not None and len(envs) and not (int(envs.min()) >= 0 and int(envs.max()) < n):
         raise ValueError(f"envs must index the {n} maps, in [0, {n}); got {envs.tolist()}")
     cells = window_cells(corner.to(guess.device), m, f, envs)
@@ -208,6 +219,8 @@ def fuse_confidence(
     flat_conf, flat_guess = confidence.view(-1), guess.view(-1)
     held = flat_conf.take(cells)
     mask = level > held
+    if min_confidence > 0.0:
+        mask &= m_conf.to(guess.device) >= min_confidence
     flat_conf.index_put_((cells,), torch.where(mask, level, held))
     flat_guess.index_put_((cells,), torch.where(mask, m_cmplt.to(guess.device), flat_guess.take(cells)))
     return mask

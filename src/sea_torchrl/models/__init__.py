@@ -7,6 +7,9 @@ checkpoints. ``docs/models.md`` is the guide::
 
 - :mod:`~sea_torchrl.models.resnet_fcn`: :class:`ResNetFCN` and its presets, :class:`CompletionNet`
   (``m_proj -> m_pred`` logits), :class:`ConfidenceNet` (``(m_pred, m_proj) -> confidence`` logits);
+- :mod:`~sea_torchrl.models.completion_v2`: :class:`CompletionNetV2`, one small trunk with features at M/8,
+  skip connections and a confidence head (:class:`TrunkConfidence` is that head, called like a
+  ``ConfidenceNet``): the shipped default since issue 15;
 - :mod:`~sea_torchrl.models.completion_ops`: :func:`complete` (``m_cmplt`` from ``m_proj`` and ``m_pred``)
   and the two training losses;
 - :mod:`~sea_torchrl.models.checkpoint`: saving and loading a network pair with its metadata.
@@ -26,6 +29,7 @@ from sea_torchrl.models.completion_ops import (
     confidence_loss,
     unseen_mask,
 )
+from sea_torchrl.models.completion_v2 import V2_PRESETS, CompletionNetV2, TrunkConfidence, UNetSpec
 from sea_torchrl.models.resnet_fcn import (
     PRESETS,
     SIZE_MULTIPLE,
@@ -42,9 +46,13 @@ __all__ = [
     "PRESETS",
     "SIZE_MULTIPLE",
     "CompletionNet",
+    "CompletionNetV2",
     "ConfidenceNet",
     "FCNSpec",
     "ResNetFCN",
+    "TrunkConfidence",
+    "UNetSpec",
+    "V2_PRESETS",
     "accuracy_target",
     "complete",
     "completion_loss",

@@ -5,11 +5,18 @@ tensors, dicts, lists, tuples, str, int, float, bool and None, no pickled classe
 Its payload::
 
     format        "sea_torchrl.completion"   (FORMAT)
-    version       1                          (VERSION)
+    version       1                          (two ResNet FCNs, :mod:`~sea_torchrl.models.resnet_fcn`)
     num_classes   41
     completion    {"spec": FCNSpec fields, "state_dict": {name: tensor}}
     confidence    {"spec": FCNSpec fields, "with_proj": bool, "state_dict": {name: tensor}}
     meta          JSON-serialisable dict: recipe, seed, data, metrics, ...
+
+or, for completion v2 (one trunk with a confidence head, :mod:`~sea_torchrl.models.completion_v2`)::
+
+    version       2
+    architecture  "unet8"
+    completion    {"spec": UNetSpec fields, "state_dict": {name: tensor}}   (the head's weights included)
+    confidence    {"shared_trunk": True}
 
 Beside it, :func:`save_completion_checkpoint` writes a JSON sidecar (``path.with_suffix(".json")``) with the
 meta, the specs and the parameter counts, for people and tools that should not load torch files. Both files
@@ -44,13 +51,18 @@ from torch import nn
 
 from sea_torchrl.atomic import atomic_write
 from sea_torchrl.categories import NUM_CLASSES
+from sea_torchrl.models.completion_v2 import ARCHITECTURE, CompletionNetV2, TrunkConfidence, UNetSpec
 from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet, FCNSpec, count_parameters
 from sea_torchrl.torch_files import read_torch_file
 
 #: Format tag of a completion checkpoint's payload.
 FORMAT = "sea_torchrl.completion"
-#: Version of the payload layout; a loader refuses any other.
+#: Version of the v1 payload layout (two ResNet FCNs).
 VERSION = 1
+#: Version of the v2 payload (:class:`CompletionNetV2` with its confidence head).
+VERSION_V2 = 2
+#: Versions the loader reads.
+VERSIONS = (VERSION, VERSION_V2)
 #: The shipped checkpoint, made by ``python -m sea_torchrl.train recipe=completion``.
 DEFAULT_CHECKPOINT: Path = Path(__file__).resolve().parent.parent / "assets" / "completion_default.pt"
 
@@ -77,6 +89,8 @@ def save_completion_checkpoint(
     path = Path(path)
     if path.suffix != ".pt":
         raise ValueError(f"a completion checkpoint path must end in .pt (its sidecar is .json); got {path}")
+    if isinstance(completion, CompletionNetV2):
+        return _save_v2(path, completion, confidence, meta)
     if not isinstance(completion, CompletionNet):
         raise TypeError(f"completion must be a CompletionNet; got {type(completion).__name__}")
     if not isinstance(confidence, ConfidenceNet):
@@ -122,17 +136,20 @@ def save_completion_checkpoint(
 
 
 def load_completion_checkpoint(
-    path: str | Path | None = None, device: str | torch.device = "cpu"
-) -> tuple[CompletionNet, ConfidenceNet, dict[str, Any]]:
-    """Load a checkpoint written by :func:`save_completion_checkpoint`.
+    path: str | Path | None = None, device: str | torch.device = "cpu", fuse: bool = False
+) -> tuple[nn.Module, nn.Module, dict[str, Any]]:
+    """Load a checkpoint written by :func:`save_completion_checkpoint` (version 1 or 2).
 
     Args:
         path: the ``.pt`` file; None or ``""`` means :data:`DEFAULT_CHECKPOINT`.
         device: where the networks go.
+        fuse: for a v2 checkpoint, fold batch norms into the convolutions
+            (:meth:`CompletionNetV2.fuse_`: faster, inference only); ignored for v1.
 
     Returns:
         ``(completion, confidence, meta)``: both networks in eval mode with ``requires_grad`` False, on
-        ``device``, and the saved meta.
+        ``device``, and the saved meta. v1: a :class:`CompletionNet` and a :class:`ConfidenceNet`; v2: a
+        :class:`CompletionNetV2` and its :class:`TrunkConfidence` (called like a ``ConfidenceNet``).
 
     Raises:
         FileNotFoundError: no file at ``path`` (for the default, how to make it).
@@ -153,6 +170,8 @@ def load_completion_checkpoint(
     found = payload.get("format") if isinstance(payload, dict) else type(payload).__name__
     if found != FORMAT:
         raise ValueError(f"{path} is not a completion checkpoint: format is {found!r}, expected {FORMAT!r}")
+    if payload.get("version") == VERSION_V2:
+        return _load_v2(path, payload, device, fuse)
     _expect(path, "version", VERSION, payload.get("version"))
     _expect(path, "num_classes", NUM_CLASSES, payload.get("num_classes"))
     completion = CompletionNet(_spec(path, payload, "completion"), num_classes=NUM_CLASSES)
@@ -171,6 +190,70 @@ def load_completion_checkpoint(
     if not isinstance(meta, dict):
         raise ValueError(f"{path}: key 'meta' must be a dict; found {type(meta).__name__}")
     return completion, confidence, meta
+
+
+# --------------------------------------------------------------------------------------------------- v2
+def _save_v2(path: Path, completion: CompletionNetV2, confidence: nn.Module, meta: dict[str, Any]) -> Path:
+    if not (isinstance(confidence, TrunkConfidence) and confidence.completion is completion):
+        raise TypeError("a CompletionNetV2 is saved with its own TrunkConfidence(completion) as confidence")
+    if completion.fused:
+        raise ValueError("a fused CompletionNetV2 (fuse_) cannot be saved: save the unfused net")
+    if completion.num_classes != NUM_CLASSES:
+        raise ValueError(
+            f"completion net has num_classes={completion.num_classes}; checkpoints hold {NUM_CLASSES}"
+        )
+    if not isinstance(meta, dict):
+        raise TypeError(f"meta must be a dict; got {type(meta).__name__}")
+    _check_json(meta, "meta")
+    meta = json.loads(json.dumps(meta))
+    spec = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(completion.spec).items()}
+    head = {"version": VERSION_V2, "architecture": ARCHITECTURE, "num_classes": NUM_CLASSES}
+    payload = {
+        "format": FORMAT,
+        **head,
+        "completion": {"spec": spec, "state_dict": _cpu_state(completion)},
+        "confidence": {"shared_trunk": True},
+        "meta": meta,
+    }
+    sidecar = {
+        "format": FORMAT,
+        **head,
+        "checkpoint": path.name,
+        "completion": {"spec": spec, "parameters": count_parameters(completion),
+                       "confidence_head_parameters": count_parameters(completion.conf)},
+        "confidence": {"shared_trunk": True},
+        "meta": meta,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda f: torch.save(payload, f))
+    text = json.dumps(sidecar, indent=1).encode()
+    atomic_write(path.with_suffix(".json"), lambda f: f.write(text))
+    return path
+
+
+def _load_v2(
+    path: Path, payload: dict, device: str | torch.device, fuse: bool
+) -> tuple[CompletionNetV2, TrunkConfidence, dict[str, Any]]:
+    _expect(path, "architecture", ARCHITECTURE, payload.get("architecture"))
+    _expect(path, "num_classes", NUM_CLASSES, payload.get("num_classes"))
+    fields = _entry(path, payload, "completion").get("spec")
+    try:
+        spec = UNetSpec(**fields)
+    except (TypeError, ValueError) as err:
+        raise ValueError(
+            f"{path}: key 'completion.spec' is not a UNetSpec ({err}); found {fields!r}"
+        ) from None
+    completion = CompletionNetV2(spec, num_classes=NUM_CLASSES)
+    state = _entry(path, payload, "completion").get("state_dict")
+    _check_state(path, "completion", completion, state)
+    completion.load_state_dict(state)
+    completion.eval().requires_grad_(False).to(device)
+    if fuse:
+        completion.fuse_()
+    meta = payload.get("meta")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: key 'meta' must be a dict; found {type(meta).__name__}")
+    return completion, TrunkConfidence(completion), meta
 
 
 # ------------------------------------------------------------------------------------------------ helpers

@@ -162,17 +162,33 @@ def complete(m_proj: torch.Tensor, m_pred: torch.Tensor) -> torch.Tensor:
     return torch.where(m_proj == UNKNOWN, predicted, m_proj)
 
 
-def completion_loss(m_pred: torch.Tensor, m_proj: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+def completion_loss(
+    m_pred: torch.Tensor,
+    m_proj: torch.Tensor,
+    truth: torch.Tensor,
+    weight: torch.Tensor | None = None,
+    gamma: float = 0.0,
+) -> torch.Tensor:
     """Cross entropy between ``m_cmplt`` and the ground truth: the mean CE of ``m_pred`` over unseen cells.
 
     ``sum over unseen cells of -log softmax(m_pred)[truth] / max(number of unseen cells in the batch, 1)``.
     Observed cells contribute nothing whatever their logits, and get exactly zero gradient (module docstring).
     A ground-truth 0 (exterior) at an unseen cell is a class to predict like any other.
 
+    Against class imbalance (issue 15: unseen cells are 42 % floor, 34 % void, each furniture class at most
+    2 %), two options, each reducing to the plain loss at its neutral value:
+
+    - ``weight`` (C,): class weights; each cell's CE is multiplied by ``weight[truth]`` and the sum divided
+      by the sum of those weights (PyTorch's weighted mean), so all-ones weights give the plain loss;
+    - ``gamma`` >= 0: the focal loss of Lin et al. (2017), each cell's CE times ``(1 - p_truth)^gamma``,
+      divided by the number of unseen cells; 0 is the plain loss.
+
     Args:
         m_pred: (B, C, M, M) float logits.
         m_proj: (B, M, M) uint8 projected map, 0 = unseen.
         truth: (B, M, M) uint8 ground-truth classes in [0, C).
+        weight: optional (C,) float class weights, > 0.
+        gamma: focal exponent, >= 0.
 
     Returns:
         () float scalar, nats per unseen cell.
@@ -182,14 +198,30 @@ def completion_loss(m_pred: torch.Tensor, m_proj: torch.Tensor, truth: torch.Ten
         >>> m_pred = torch.zeros(1, 2, 1, 2)                       # uniform over 2 classes
         >>> completion_loss(m_pred, m_proj, torch.tensor([[[1, 1]]], dtype=torch.uint8))  # log 2
         tensor(0.6931)
+        >>> truth = torch.tensor([[[1, 1]]], dtype=torch.uint8)
+        >>> completion_loss(m_pred, m_proj, truth, gamma=1.0)     # (1 - 1/2) log 2
+        tensor(0.3466)
     """
     check_label_map(m_proj, "m_proj")
     check_logits(m_pred, "m_pred", m_proj)
     check_label_map(truth, "truth", num_classes=m_pred.shape[1])
     if truth.shape != m_proj.shape:
         raise ValueError(f"truth must have shape {tuple(m_proj.shape)} like m_proj, got {tuple(truth.shape)}")
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or gamma < 0:
+        raise ValueError(f"gamma must be a number >= 0; got {gamma!r}")
     unseen = m_proj == UNKNOWN
-    per_cell = F.cross_entropy(m_pred, truth.long(), reduction="none")
+    target = truth.long()
+    per_cell = F.cross_entropy(m_pred, target, reduction="none")
+    if gamma > 0:
+        p_true = torch.exp(-per_cell)  # softmax probability of the true class
+        per_cell = (1.0 - p_true).clamp(min=0.0).pow(gamma) * per_cell
+    if weight is not None:
+        if not isinstance(weight, torch.Tensor) or weight.shape != (m_pred.shape[1],):
+            got = getattr(weight, "shape", weight)
+            raise ValueError(f"weight must be a ({m_pred.shape[1]},) tensor; got {got}")
+        w = weight.to(m_pred.device, m_pred.dtype)[target]
+        w = torch.where(unseen, w, 0.0)
+        return (w * torch.where(unseen, per_cell, 0.0)).sum() / w.sum().clamp(min=1e-12)
     return torch.where(unseen, per_cell, 0.0).sum() / unseen.sum().clamp(min=1)
 
 

@@ -41,9 +41,13 @@ class ConfidenceEstimation(LocalMapNetwork):
     The network runs batched under ``torch.inference_mode`` on the env's device (moved there at reset),
     always in eval mode and without ``requires_grad``.
 
+    With a :class:`~sea_torchrl.models.completion_v2.TrunkConfidence` (one trunk for both nets) it reads
+    the confidence logits the :class:`MapCompletion` computed in its pass (``conf_logits``) instead.
+
     Args:
         net: ``net(m_pred (N, C, M, M) float, m_proj (N, M, M) uint8) -> (N, M, M)`` float logits, e.g.
-            :class:`~sea_torchrl.models.resnet_fcn.ConfidenceNet`.
+            :class:`~sea_torchrl.models.resnet_fcn.ConfidenceNet`, or the ``TrunkConfidence`` of the env's
+            completion net.
         trust_observed: observed cells get confidence 1 (the default); False keeps the network's confidence
             on every cell, as SEA III.D reads literally (``mapping.confidence_gate``, where ``mask_conf``
             then gates observed cells too).
@@ -74,10 +78,21 @@ class ConfidenceEstimation(LocalMapNetwork):
         return ConfidenceState()
 
     def _infer(self, m_proj: torch.Tensor, envs: torch.Tensor | None) -> dict[str, torch.Tensor]:
-        m_pred = self.find(MapCompletion).m_pred
+        completion = self.find(MapCompletion)
+        if getattr(self.net, "shares_trunk", False):
+            # The head ran in the completion's pass (one trunk): read its logits, do not run it twice.
+            if completion.net is not self.net.completion:
+                raise ValueError(
+                    "this TrunkConfidence belongs to another completion net than the env's MapCompletion"
+                )
+            logits = completion.conf_logits
+        else:
+            logits = completion.m_pred
+            logits = self.net(logits if envs is None else logits[envs], m_proj)
+            envs = None
         if envs is not None:
-            m_pred = m_pred[envs]
-        m_conf = torch.sigmoid(self.net(m_pred, m_proj).float())
+            logits = logits[envs]
+        m_conf = torch.sigmoid(logits.float())
         return {"m_conf": torch.where(m_proj > 0, 1.0, m_conf) if self.trust_observed else m_conf}
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:

@@ -75,6 +75,9 @@ class ConfidenceAwareFullMapper(EnvTransform):
     Args:
         confidence_gate: keep and publish the gated M_proj (module docstring of
             :mod:`~sea_torchrl.mapping.confidence_fusion`).
+        min_confidence: the decoding rule (``completion.min_confidence``): a local cell whose confidence is
+            below it is not stitched, so it stays unknown in M_cmplt unless a more confident earlier guess
+            filled it; 0 stitches every cell.
 
     Examples:
         >>> import torch
@@ -99,10 +102,15 @@ class ConfidenceAwareFullMapper(EnvTransform):
         (torch.Size([2, 256, 256]), True)
     """
 
-    def __init__(self, confidence_gate: bool = False) -> None:
+    def __init__(self, confidence_gate: bool = False, min_confidence: float = 0.0) -> None:
         gate_keys = ["m_proj"] if confidence_gate else []
         super().__init__(in_keys=["m_cmplt", "m_conf", "agent_cell", "agent_local_cell", *gate_keys])
+        if isinstance(min_confidence, bool) or not (
+            isinstance(min_confidence, (int, float)) and 0.0 <= min_confidence <= 1.0
+        ):
+            raise ValueError(f"min_confidence must be a number in [0, 1]; got {min_confidence!r}")
         self.confidence_gate = bool(confidence_gate)
+        self.min_confidence = float(min_confidence)
 
     def _fuse(self, td: TensorDictBase, envs: torch.Tensor | None) -> None:
         """Fuse the local maps of ``envs`` (all when None) of ``td`` into their full maps."""
@@ -111,7 +119,7 @@ class ConfidenceAwareFullMapper(EnvTransform):
         corner = td.get("agent_cell") - td.get("agent_local_cell")
         if envs is not None:
             m_cmplt, m_conf, corner = m_cmplt[envs], m_conf[envs], corner[envs]
-        mask = fuse_confidence(s.guess, s.confidence, m_cmplt, m_conf, corner, envs)
+        mask = fuse_confidence(s.guess, s.confidence, m_cmplt, m_conf, corner, envs, self.min_confidence)
         if s.gated is not None:
             m_proj = td.get("m_proj")
             gate_projected(s.gated, m_proj if envs is None else m_proj[envs], mask, corner, envs)

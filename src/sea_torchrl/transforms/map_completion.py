@@ -19,12 +19,15 @@ class CompletionState:
     """Buffers of one env's :class:`MapCompletion`, allocated at the first reset and mutated in place.
 
     Attributes:
-        m_pred: (N, C, M, M) float32, the last logits of the completion network (C = 41 classes).
+        m_pred: (N, C, M, M) float32, the last logits of the completion network (C = 41 classes); None for
+            a net that shares its trunk with its confidence head (it never makes full-size logits).
         m_cmplt: (N, M, M) uint8, the last completed local maps.
+        conf_logits: (N, M, M) float32, the confidence logits of a shared-trunk net's same pass; else None.
     """
 
     m_pred: torch.Tensor | None = None
     m_cmplt: torch.Tensor | None = None
+    conf_logits: torch.Tensor | None = None
 
 
 class MapCompletion(LocalMapNetwork):
@@ -50,9 +53,14 @@ class MapCompletion(LocalMapNetwork):
     The network runs batched under ``torch.inference_mode`` on the env's device (it is moved there at reset)
     and always in eval mode, whatever ``train()`` says; the transform turns its ``requires_grad`` off.
 
+    A net with ``shares_trunk`` and ``infer`` (:class:`~sea_torchrl.models.completion_v2.CompletionNetV2`)
+    runs once for both outputs: ``infer(m_proj)`` gives the class map and the confidence logits, which the
+    state keeps as ``conf_logits`` for the :class:`ConfidenceEstimation` after it; ``m_pred`` stays None.
+
     Args:
         net: ``net(m_proj (N, M, M) uint8) -> (N, C, M, M)`` float logits, e.g.
-            :class:`~sea_torchrl.models.resnet_fcn.CompletionNet` (M a multiple of 32 for it).
+            :class:`~sea_torchrl.models.resnet_fcn.CompletionNet` (M a multiple of 32 for it), or a
+            :class:`~sea_torchrl.models.completion_v2.CompletionNetV2` (M a multiple of 8).
 
     Examples:
         >>> import torch
@@ -84,7 +92,15 @@ class MapCompletion(LocalMapNetwork):
     def _new_state(self) -> CompletionState:
         return CompletionState()
 
+    @property
+    def conf_logits(self) -> torch.Tensor | None:
+        """(N, M, M) float32 confidence logits of a shared-trunk net's last pass, else None; do not modify."""
+        return None if self.state is None else self.state.conf_logits
+
     def _infer(self, m_proj: torch.Tensor, envs: torch.Tensor | None) -> dict[str, torch.Tensor]:
+        if getattr(self.net, "shares_trunk", False):
+            labels, conf = self.net.infer(m_proj)
+            return {"m_cmplt": torch.where(m_proj == 0, labels, m_proj), "conf_logits": conf}
         m_pred = self.net(m_proj)
         return {"m_pred": m_pred.float(), "m_cmplt": complete(m_proj, m_pred)}
 
@@ -94,7 +110,10 @@ class MapCompletion(LocalMapNetwork):
         flat = m_proj.reshape(-1, *m_proj.shape[-2:])
         prepare_net(self.net, flat.device)
         with torch.inference_mode():
-            m_cmplt = complete(flat, self.net(flat))
+            if getattr(self.net, "shares_trunk", False):
+                m_cmplt = torch.where(flat == 0, self.net.infer(flat)[0], flat)
+            else:
+                m_cmplt = complete(flat, self.net(flat))
         return tensordict.set("m_cmplt", m_cmplt.clone().reshape(m_proj.shape))
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
