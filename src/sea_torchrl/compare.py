@@ -51,10 +51,11 @@ NAMES = {
     "covc": "CovC m^2",
     "ascc": "ASCC m^2",
 }
-#: Config keys of an evaluate run that may differ between compared files: which policy ran, and how it was
-#: seeded, stored and watched (:data:`~sea_torchrl.runs.RUN_LOCATION_KEYS` are left out too). Every other
+#: Config keys of an evaluate run that may differ between compared files: which policy ran (with its settings:
+#: ``gain`` and ``prediction`` of policy=mapex|pipe), and how it was seeded, stored and watched
+#: (:data:`~sea_torchrl.runs.RUN_LOCATION_KEYS` are left out too). Every other
 #: key (the world, the episodes, the mapping, completion) must be equal.
-METHOD_KEYS = ("policy", "checkpoint", "seed", "seeds", "video", "final")
+METHOD_KEYS = ("policy", "checkpoint", "seed", "seeds", "video", "final", "gain", "prediction")
 #: The top-level keys of an evaluate JSON that compare reads; ``episode_scenes`` (aligned with
 #: ``episode_ids``) is the house of each episode, from the episode file the run walked.
 REQUIRED_KEYS = ("method", "training_seed", "episode_ids", "episode_scenes", "episode_file", "config")
