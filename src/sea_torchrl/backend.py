@@ -44,6 +44,21 @@ def forked_after_kernels() -> bool:
     return _omp_pool_pid is not None and _omp_pool_pid != os.getpid()
 
 
+def check_fork_start(start_method: str, backend: str) -> None:
+    """Refuse, before any worker starts, workers that would be forked from this process after it ran the
+    kernels with ``backend='kernel'`` (they would die or refuse at their first kernel); ``auto`` and
+    ``torch`` pass (a forked worker runs the torch ops), and so does every other start method.
+
+    Examples:
+        >>> check_fork_start("spawn", "kernel")
+    """
+    if start_method == "fork" and backend == "kernel" and _omp_pool_pid == os.getpid():
+        raise RuntimeError(
+            "backend 'kernel' cannot run in workers forked after this process ran numba's OpenMP kernels: "
+            "start them with spawn (torch.multiprocessing.set_start_method('spawn')) or use backend auto"
+        )
+
+
 def use_kernel(backend: str, device: torch.device) -> bool:
     """Whether ``backend`` runs the compiled kernel for tensors on ``device``.
 

@@ -8,7 +8,8 @@ a scikit-fmm loop, cold and warm; the controller inside nearest-frontier episode
 step, and the whole low-level pipeline's env-steps/s), ``completion`` (completion + confidence nets per
 goal period for each preset, and the pipeline with completion on vs off), ``train`` (SAC: collection
 decisions/s with completion on and off, learner updates/s against a full-resolution encoder, bytes per
-stored transition, and the split of a training iteration). Every table of ``sim`` and ``mapping`` is at
+stored transition, and the split of a training iteration), ``scale`` (collection decisions/s with K
+workers, local and Ray, against the learner's updates/s). Every table of ``sim`` and ``mapping`` is at
 the batch sizes asked for (``sizes=[16]``), or at its own when none are. ``gym_goal``: decisions/s of the
 gymnasium goal env against the TorchRL env it wraps, at N = 1 and the vector env at N = 16.
 """
@@ -22,7 +23,7 @@ from hydra.core.config_store import ConfigStore
 from sea_torchrl.cli import command
 from sea_torchrl.config import RunConfig, check
 
-SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "explorers", "gym_goal")
+SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "explorers", "scale", "gym_goal")
 #: The batch sizes of each table of suite=sim and suite=mapping when ``sizes`` is not given.
 DEFAULT_SIZES: dict[str, tuple[int, ...]] = {
     "sim": (1, 16, 64, 256),
@@ -88,6 +89,10 @@ def run(cfg: BenchConfig) -> str:
         from sea_torchrl.benchmarks import train
 
         return train.run(cfg)
+    if cfg.suite == "scale":  # collection decisions/s against workers, local and Ray (docs/scaling.md)
+        from sea_torchrl.benchmarks import scale
+
+        return scale.run(cfg, periods=cfg.periods)
     if cfg.suite == "explorers":  # ms per env per decision of the explorers (docs/explorers.md, issue 20)
         from sea_torchrl.benchmarks import explorers
 

@@ -23,6 +23,7 @@ refused, naming the keys that differ.
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -31,7 +32,6 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
-from torchrl.collectors import Collector
 from torchrl.envs import ExcludeTransform, RewardSum, TransformedEnv
 from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm import tqdm
@@ -49,14 +49,16 @@ from sea_torchrl.runs import (
     save_checkpoint,
 )
 from sea_torchrl.sac.buffer import STORED_KEYS, buffer_position, open_replay_buffer, transition_bytes
+from sea_torchrl.sac.collectors import close_collector, collect_batches, make_collector, update_weights
 from sea_torchrl.sac.features import map_channels
 from sea_torchrl.sac.networks import make_actor_critic
 from sea_torchrl.sac.policy_io import GOAL_SPEC, make_policy_modules
 from sea_torchrl.sac.recipe import SACRecipe
 
 #: Config keys of this recipe that do not change what training computes (ignored when resuming, with
-#: :data:`~sea_torchrl.runs.RUN_LOCATION_KEYS`): the final evaluation's size and baselines.
-NON_RESULT_KEYS = ("recipe.eval_episodes", "recipe.eval_baselines")
+#: :data:`~sea_torchrl.runs.RUN_LOCATION_KEYS`): the final evaluation's size and baselines, and which Ray
+#: cluster the workers run on.
+NON_RESULT_KEYS = ("recipe.eval_episodes", "recipe.eval_baselines", "recipe.collector.ray_address")
 #: Per-episode values kept in the history (and in the learning curve).
 EPISODE_KEYS = ("covp", "ascp", "covc", "ascc")
 #: The reward's terms, logged per batch.
@@ -73,7 +75,8 @@ def make_train_env(cfg: RunConfig, seed: int) -> TransformedEnv:
 
 
 class Learner:
-    """The networks, ``SACLoss``, its optimiser and the target updater; one :meth:`update` per batch."""
+    """The networks, ``SACLoss``, its optimiser and the target updater, on ``recipe.device``; one
+    :meth:`update` per batch."""
 
     def __init__(self, cfg: RunConfig, recipe: SACRecipe) -> None:
         p, o = recipe.policy, recipe.optim
@@ -92,6 +95,7 @@ class Learner:
             target_entropy="auto",
         )
         self.loss.make_value_estimator(gamma=o.gamma)
+        self.loss.to(recipe.device)  # a no-op on the CPU
         self.target = SoftUpdate(self.loss, eps=1.0 - o.tau)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=o.lr, weight_decay=o.weight_decay)
         self.max_grad_norm = o.max_grad_norm
@@ -158,7 +162,7 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
             **counters,
             "history": history,
             "resumed": True,
-            "actor": learner.actor,
+            "actor": learner.actor.cpu(),
             "transition_bytes": saved["transition_bytes"],
             "logger": make_logger(recipe.logger, out, "sac", None),
         }
@@ -176,14 +180,11 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
         resume=saved["buffer"] if saved else None,
     )
     decisions, updates = counters["decisions"], counters["updates"]
-    collector = Collector(
-        lambda: make_train_env(cfg, cfg.seed + decisions),
-        learner.policy,
-        frames_per_batch=recipe.frames_per_batch,
-        total_frames=recipe.total_frames - decisions,
-        init_random_frames=max(0, recipe.init_random_frames - decisions),
-        device=cfg.device,
-    )
+    # The collecting policy: the learner's own modules, or a copy on the envs' device for a learner elsewhere
+    # (recipe.device=cuda), refreshed after every batch of updates.
+    same = torch.device(recipe.device) == torch.device(cfg.device)
+    acting = learner.policy if same else copy.deepcopy(learner.policy).to(cfg.device)
+    collector = make_collector(cfg, recipe, acting, decisions)
     logger = make_logger(recipe.logger, out, "sac", decisions if saved else None)
     stop = StopAfter(recipe.stop_after)
     bar = tqdm(
@@ -212,7 +213,7 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
 
     start, last_ckpt, batches = time.perf_counter(), decisions, 0
     wall0 = counters["wall_s"]
-    iterator = iter(collector)
+    iterator = collect_batches(collector)
     try:
         while decisions < recipe.total_frames:
             with timings("collect"):
@@ -228,9 +229,11 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
             losses = []
             with timings("update"):
                 while updates < updates_due(decisions, recipe):
-                    losses.append(learner.update(rb.sample().to(cfg.device)))
+                    losses.append(learner.update(rb.sample().to(recipe.device)))
                     updates += 1
-                collector.update_policy_weights_()
+                if not same and losses:
+                    acting.load_state_dict(learner.policy.state_dict())
+                update_weights(collector)
             batches += 1
             wall = wall0 + time.perf_counter() - start
             counters["wall_s"] = wall
@@ -262,13 +265,13 @@ def collect_and_learn(cfg: RunConfig, recipe: SACRecipe, out: Path, timings: Tim
             stop.step(data.numel())
     finally:
         bar.close()
-        collector.shutdown()
+        close_collector(collector)
     save(done=True)
     return {
         **counters,
         "history": history,
         "resumed": saved is not None,
-        "actor": learner.actor,
+        "actor": learner.actor.cpu(),
         "transition_bytes": transition_bytes(rb),
         "logger": logger,
     }

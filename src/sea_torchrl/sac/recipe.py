@@ -15,8 +15,9 @@ Examples:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Optional
 
-from sea_torchrl.config import RunConfig, check
+from sea_torchrl.config import DEVICES, RunConfig, check
 from sea_torchrl.runs import LOGGERS
 
 #: The explorers ``eval_baselines`` may name (``evaluate``'s policies without learning).
@@ -91,6 +92,42 @@ class ReplayConfig:
         )
 
 
+#: Where ``recipe.collector.workers`` run: worker processes on this machine, or Ray actors.
+COLLECTOR_BACKENDS: tuple[str, ...] = ("local", "ray")
+
+
+@dataclass
+class CollectorConfig:
+    """Who collects (:mod:`sea_torchrl.sac.collectors`, docs/scaling.md): one TorchRL ``Collector`` in this
+    process (``workers=1``), or ``workers`` of them in worker processes or Ray actors, each stepping its own
+    ``env.num_envs`` envs; the learner, the replay buffer and the logger stay in this process."""
+
+    workers: int = 1  # collector workers; 1 = today's single Collector in this process, no worker at all
+    # workers > 1: true = MultiSyncCollector (a batch holds frames_per_batch / workers decisions of every
+    # worker; seeded runs repeat), false = MultiAsyncCollector (a batch is one worker's frames_per_batch)
+    sync: bool = True
+    backend: str = "local"  # local (spawned worker processes here) or ray (Ray actors; pip install .[ray])
+    # backend=ray: null starts a local Ray instance; auto or HOST:PORT joins a running cluster (ray start)
+    ray_address: Optional[str] = None  # noqa: UP045 (OmegaConf reads typing.Optional)
+    cpus_per_worker: int = 1  # cores per worker: its torch and numba threads, and its Ray num_cpus
+
+    def __post_init__(self) -> None:
+        _positive_int(self, "workers", "cpus_per_worker")
+        check(isinstance(self.sync, bool), f"sync must be true or false; got {self.sync!r}")
+        check(
+            self.backend in COLLECTOR_BACKENDS,
+            f"backend must be one of {COLLECTOR_BACKENDS}; got {self.backend!r}",
+        )
+        check(
+            self.ray_address is None or (isinstance(self.ray_address, str) and self.ray_address != ""),
+            f"ray_address must be null, auto or HOST:PORT; got {self.ray_address!r}",
+        )
+        check(
+            self.ray_address is None or self.backend == "ray",
+            f"ray_address must be null unless backend is ray; got {self.ray_address!r}",
+        )
+
+
 @dataclass
 class SACRecipe:
     """``recipe=sac``: collect goal periods with TorchRL's Collector, learn with SACLoss, evaluate on val."""
@@ -107,6 +144,10 @@ class SACRecipe:
     logger: str = "csv"  # torchrl logger: csv, tensorboard, wandb, mlflow, or "" for none
     progress: bool = True  # tqdm bars
     stop_after: int = 0  # stop as if killed after this many decisions of this process (tests); 0 = never
+    # the learner's device (networks, SACLoss, sampled batches); the envs and the collecting policy stay on
+    # the run's ``device`` (cuda here with device=cpu: a GPU learner fed by CPU collectors)
+    device: str = "cpu"
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     replay: ReplayConfig = field(default_factory=ReplayConfig)
@@ -117,6 +158,10 @@ class SACRecipe:
             self, "total_frames", "frames_per_batch", "checkpoint_every", "eval_episodes", "log_every"
         )
         _positive_int(self, "init_random_frames", "stop_after", minimum=0)
+        check(
+            isinstance(self.device, str) and self.device.split(":")[0] in DEVICES,
+            f"device must be 'cpu' or 'cuda[:K]'; got {self.device!r}",
+        )
         check(self.logger in LOGGERS, f"logger must be one of {LOGGERS}; got {self.logger!r}")
         check(
             "random" in self.eval_baselines and set(self.eval_baselines) <= set(EXPLORERS),
@@ -139,6 +184,12 @@ class SACRecipe:
         check(
             self.frames_per_batch % n == 0,
             f"recipe.frames_per_batch ({self.frames_per_batch}) must be a multiple of env.num_envs ({n})",
+        )
+        k = self.collector.workers
+        check(
+            not (k > 1 and self.collector.sync) or self.frames_per_batch % (k * n) == 0,
+            f"recipe.frames_per_batch ({self.frames_per_batch}) must be a multiple of "
+            f"recipe.collector.workers x env.num_envs ({k} x {n}: each worker's share of a sync batch)",
         )
         check(
             cfg.completion.enabled or not (self.policy.use_cmplt or self.policy.use_conf),

@@ -88,6 +88,10 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
         "decisions": trained["decisions"],
         "updates": trained["updates"],
         "wall_s": round(trained["wall_s"], 1),
+        "workers": recipe.collector.workers,
+        "backend": recipe.collector.backend,
+        # collection and learning together (the loop's wall time), as the progress bar shows it
+        "decisions_per_s": round(trained["decisions"] / max(trained["wall_s"], 1e-9), 3),
         "transition_bytes": trained["transition_bytes"],
         **summary,
         "paired": paired,
