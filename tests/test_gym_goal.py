@@ -3,8 +3,11 @@ SEAReward) on the same seeds and goals, the vector env as K lone envs, autoreset
 
 from __future__ import annotations
 
+import copy
+import re
 import warnings
 from dataclasses import replace
+from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -165,7 +168,10 @@ def test_the_vector_env_with_completion_equals_lone_envs_to_rounding():
 
 def test_the_vector_env_is_deterministic_per_seed():
     cfg = small()
-    _, a = run_vector(cfg, 4, steps=2)
+    envs, a = run_vector(cfg, 4, steps=2)
+    snapshot = copy.deepcopy(a)
+    envs.step(GOALS[:2])  # the arrays handed out before are the caller's: no later step writes into them
+    assert data_equivalence(a, snapshot, exact=True)
     _, b = run_vector(cfg, 4, steps=2)
     _, c = run_vector(cfg, 5, steps=2)
     assert data_equivalence(a, b, exact=True)
@@ -212,3 +218,30 @@ def test_bad_arguments_are_refused_in_one_line():
     envs.reset(seed=0)
     with pytest.raises(ValueError, match=r"goal must be \(2, 2\) numbers in \[-1, 1\]"):
         envs.step(np.zeros((3, 2)))
+
+
+def docs_blocks() -> list[str]:
+    """The python blocks of docs/gymnasium.md."""
+    text = (Path(__file__).parent.parent / "docs" / "gymnasium.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, re.DOTALL)
+
+
+@pytest.mark.slow
+def test_the_docs_first_example_runs():
+    exec(compile(docs_blocks()[0], "docs/gymnasium.md", "exec"), {})
+
+
+@pytest.mark.slow
+def test_the_docs_sb3_example_runs(capsys):
+    pytest.importorskip("stable_baselines3")
+    (block,) = [b for b in docs_blocks() if "stable_baselines3" in b]
+    for long, short in (
+        ("EnvConfig(num_scenes=2)", "EnvConfig(num_scenes=1, max_steps=100)"),  # 4 goal periods an episode
+        ("total_timesteps=300", "total_timesteps=24"),
+        ("learning_starts=100", "learning_starts=8"),
+        ("batch_size=64", "batch_size=4"),
+    ):
+        assert long in block, long  # the example changed: update this test with it
+        block = block.replace(long, short)
+    exec(compile(block, "docs/gymnasium.md", "exec"), {})
+    assert re.fullmatch(r"CovP [\d.]+ m\^2, ASCC [\d.]+ m\^2 after one episode\n", capsys.readouterr().out)

@@ -126,7 +126,8 @@ class EpisodeStreams:
                 scene = torch.tensor([self._drawn[i] % self.num_scenes])
             else:
                 scene = torch.randint(self.num_scenes, (1,), generator=rng)
-            poses.append(self.sampler.sample_poses(scene, rng, self.resolution).cpu())
+            table = scene.to(self.sampler.counts.device)  # the sampler's tables live on the env's device
+            poses.append(self.sampler.sample_poses(table, rng, self.resolution).cpu())
             seeds.append(torch.randint(2**63 - 1, (1,), generator=episode_rng))
             scenes.append(scene)
             self._drawn[i] += 1

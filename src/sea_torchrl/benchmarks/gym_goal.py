@@ -6,13 +6,13 @@ of :func:`~sea_torchrl.envs.make_env` stepped directly (``env.step(td.set("goal"
 N = 1 and ``gymnasium.make_vec`` at N = 16, completion off and on. The two are timed in alternation,
 ``rounds`` times, each round from fresh episodes (reset untimed, both envs reset to the same episodes:
 :class:`~sea_torchrl.gym_goal.EpisodeStreams`) for ``periods`` decisions; the face's cost is the median
-over rounds of its time over the TorchRL env's, minus 1.
+over rounds of its time over the TorchRL env's, minus 1, in wall time and in this process's CPU time (the
+steadier of the two when other processes share the cores).
 """
 
 from __future__ import annotations
 
 import os
-import statistics
 import time
 from dataclasses import replace
 
@@ -31,29 +31,36 @@ def _goals(seed: int, periods: int, n: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-1.0, 1.0, (periods, n, 2)).astype(np.float32)
 
 
-def _time_torchrl(env, goals: np.ndarray, seed: int) -> float:
+def _clock() -> np.ndarray:
+    """(wall, CPU) seconds: the CPU time of this process (all its threads) is what the face adds, and it
+    moves less than the wall time when other processes share the cores."""
+    return np.array([time.perf_counter(), time.process_time()])
+
+
+def _time_torchrl(env, goals: np.ndarray, seed: int) -> np.ndarray:
     # The episodes the face meets (env i: a lone env seeded seed + i), so that both do the same work.
     streams = EpisodeStreams(env.base_env)
     streams.seed([seed + i for i in range(env.batch_size[0])])
     env.set_seed(seed)
     td = env.reset(streams.draw(), set_state=True)
-    start = time.perf_counter()
+    start = _clock()
     for goal in goals:
         td = env.step(td.set("goal", torch.from_numpy(goal)))["next"]
-    return time.perf_counter() - start
+    return _clock() - start
 
 
-def _time_gym(env, goals: np.ndarray, seed: int, single: bool) -> float:
+def _time_gym(env, goals: np.ndarray, seed: int, single: bool) -> np.ndarray:
     env.reset(seed=seed)
-    start = time.perf_counter()
+    start = _clock()
     for goal in goals:
         env.step(goal[0] if single else goal)
-    return time.perf_counter() - start
+    return _clock() - start
 
 
 def compare(cfg: RunConfig, n: int, periods: int, rounds: int) -> dict[str, float]:
-    """Decisions/s of ``make_env(cfg, n)`` and of the gymnasium face (``make`` for n = 1, else ``make_vec``),
-    and the median ratio of their times over ``rounds`` alternating rounds of ``periods`` decisions."""
+    """Decisions/s (wall) of ``make_env(cfg, n)`` and of the gymnasium face (``make`` for n = 1, else
+    ``make_vec``), and the face's cost: the median over ``rounds`` alternating rounds of ``periods``
+    decisions of its time over the TorchRL env's, minus 1, in wall time and in CPU time."""
     torchrl_env = make_env(cfg, num_envs=n)
     if n == 1:
         face = gymnasium.make(sea_torchrl.GOAL_ENV_ID, config=cfg)
@@ -62,16 +69,18 @@ def compare(cfg: RunConfig, n: int, periods: int, rounds: int) -> dict[str, floa
     warm = _goals(cfg.seed, 1, n)  # first period: allocations, kernel loads
     _time_torchrl(torchrl_env, warm, cfg.seed)
     _time_gym(face, warm, cfg.seed, n == 1)
-    times: dict[str, list[float]] = {"torchrl": [], "gym": []}
+    torchrl, gym = [], []
     for r in range(rounds):
         goals = _goals(cfg.seed + 1 + r, periods, n)
-        times["torchrl"].append(_time_torchrl(torchrl_env, goals, cfg.seed + r))
-        times["gym"].append(_time_gym(face, goals, cfg.seed + r, n == 1))
+        torchrl.append(_time_torchrl(torchrl_env, goals, cfg.seed + r))
+        gym.append(_time_gym(face, goals, cfg.seed + r, n == 1))
+    ratios = np.stack(gym) / np.stack(torchrl)  # (rounds, 2): wall, CPU
     decisions = n * periods * rounds
     return {
-        "torchrl": decisions / sum(times["torchrl"]),
-        "gym": decisions / sum(times["gym"]),
-        "cost": statistics.median(g / t for g, t in zip(times["gym"], times["torchrl"], strict=True)) - 1.0,
+        "torchrl": decisions / float(np.stack(torchrl)[:, 0].sum()),
+        "gym": decisions / float(np.stack(gym)[:, 0].sum()),
+        "cost_wall": float(np.median(ratios[:, 0])) - 1.0,
+        "cost_cpu": float(np.median(ratios[:, 1])) - 1.0,
     }
 
 
@@ -86,8 +95,8 @@ def run(cfg: RunConfig, sizes: tuple[int, ...] = (1, 16), periods: int = 4, roun
         f"per row, device={cfg.device}, torch threads={torch.get_num_threads()}, load average (1 min) "
         f"{load:.2f} at the start",
         "",
-        "| completion | N | TorchRL decisions/s | gymnasium decisions/s | face cost (median of rounds) |",
-        "|---|---|---|---|---|",
+        "| completion | N | TorchRL decisions/s | gymnasium decisions/s | face cost, wall | face cost, CPU |",
+        "|---|---|---|---|---|---|",
     ]
     for completion in (False, True):
         run_cfg = replace(cfg, completion=replace(cfg.completion, enabled=completion))
@@ -95,7 +104,7 @@ def run(cfg: RunConfig, sizes: tuple[int, ...] = (1, 16), periods: int = 4, roun
             row = compare(run_cfg, n, periods, rounds)
             lines.append(
                 f"| {'on' if completion else 'off'} | {n} | {row['torchrl']:.2f} | {row['gym']:.2f} | "
-                f"{100 * row['cost']:+.1f} % |"
+                f"{100 * row['cost_wall']:+.1f} % | {100 * row['cost_cpu']:+.1f} % |"
             )
     lines.append("")
     lines.append(f"load average (1 min) at the end {os.getloadavg()[0]:.2f}")
