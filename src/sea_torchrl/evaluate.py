@@ -35,7 +35,10 @@ from sea_torchrl.curves_plot import plot_curves
 from sea_torchrl.episodes import SPLIT_SIZES, Episode, EpisodeFile, load_episode_file, reset_tensordict
 from sea_torchrl.runs import fingerprint, write_json, write_text
 
-POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "mapex", "pipe", "sac")
+POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "mapex", "pipe", "sac",
+            "semexp")
+#: The learned policies: each reads a ``checkpoint`` (the ``policy.pt`` its recipe wrote).
+LEARNED_POLICIES = ("sac", "semexp")
 #: The prediction-guided explorers (issue 20), whose gain kind is ``gain`` and settings ``prediction.*``.
 PREDICTION_POLICIES = ("mapex", "pipe")
 METRICS = ("covp", "ascp")
@@ -112,8 +115,9 @@ class EvaluateConfig(RunConfig):
             "policy=nearest_frontier)",
         )
         check(
-            (self.policy == "sac") == bool(self.checkpoint),
-            f"checkpoint goes with policy=sac (checkpoint=<out_dir>/policy.pt), and only with it; got "
+            (self.policy in LEARNED_POLICIES) == bool(self.checkpoint),
+            f"checkpoint goes with policy={'|'.join(LEARNED_POLICIES)} (checkpoint=<out_dir>/policy.pt), and "
+            "only with it; got "
             f"policy={self.policy!r}, checkpoint={self.checkpoint!r}",
         )
         check(
@@ -146,6 +150,10 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
     agent = cfg.env.house.agent_radius
     if cfg.policy == "sac":
         return load_sac_policy(cfg)
+    if cfg.policy == "semexp":
+        from sea_torchrl.baselines.semexp.policy_io import load_policy
+
+        return load_policy(cfg.checkpoint, cfg.mapping.local_size, cfg.device)
     if cfg.policy in PREDICTION_POLICIES:
         return make_prediction_explorer(cfg, resolution)
     if cfg.policy == "random":
@@ -229,6 +237,8 @@ def run_episodes(cfg: EvaluateConfig, policy=None) -> dict[str, torch.Tensor]:
     env_cfg = replace(cfg.env, split=cfg.split, num_scenes=max(e.scene for e in episodes) + 1)
     env = make_env(replace(cfg, env=env_cfg), num_envs=batch)
     policy = make_policy(cfg, env.base_env.scenes.resolution) if policy is None else policy
+    if hasattr(policy, "prepare_env"):  # a policy that reads an observation of its own (semexp_maps)
+        env = policy.prepare_env(env)
     periods = math.ceil(cfg.env.max_steps / cfg.planner.goal_period)
     metrics = metrics_of(cfg)
     curves = {m: [] for m in (*metrics, "start")}
@@ -335,7 +345,7 @@ def evaluate_one(cfg: EvaluateConfig, training_seed: int | None, file: EpisodeFi
     """
     policy = make_policy(cfg, cfg.env.house.resolution)
     method, seed = method_name(cfg), training_seed
-    if cfg.policy == "sac":
+    if cfg.policy in LEARNED_POLICIES:
         method = policy.recipe
         check(
             training_seed is None or policy.training_seed in (None, training_seed),

@@ -27,6 +27,8 @@ Recipes:
   is the package's main job (minutes on a CPU), ``sac_hour`` the first real test (about an hour).
 - ``completion`` (:mod:`sea_torchrl.completion.trainer`, ``docs/completion.md``): collects completion pairs
   if needed, trains the completion then the confidence network, reports on val.
+- ``semexp`` (:mod:`sea_torchrl.baselines.semexp`, ``docs/baselines.md``): the SemExp-style global policy,
+  PPO on the increase of explored area, then evaluated on val.
 
 Examples:
     >>> from sea_torchrl.completion.trainer import CompletionRecipe
@@ -47,6 +49,8 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from sea_torchrl.atomic import atomic_write
+from sea_torchrl.baselines.semexp import run as semexp_run
+from sea_torchrl.baselines.semexp.recipe import SemExpRecipe
 from sea_torchrl.cli import command
 from sea_torchrl.completion import trainer as completion_trainer
 from sea_torchrl.config import RunConfig, check
@@ -67,6 +71,7 @@ RECIPES: dict[str, Recipe] = {
     "completion": Recipe(completion_trainer.CompletionRecipe, completion_trainer.run),
     "sac": Recipe(SACRecipe, sac_run.run),
     "sac_hour": Recipe(SACRecipe, sac_run.run),
+    "semexp": Recipe(SemExpRecipe, semexp_run.run),
 }
 
 

@@ -1,0 +1,112 @@
+"""``policy.pt`` of ``recipe=semexp``: the trained global policy, frozen, for ``evaluate policy=semexp``.
+
+:func:`save_policy` writes the trunk and goal head's weights with the input config; :func:`load_policy`
+returns a :class:`SemExpPolicy`, whose :meth:`~SemExpPolicy.prepare_env` adds the
+:class:`~sea_torchrl.baselines.semexp.observation.SemExpMaps` observation to an evaluation env.
+
+Examples:
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from sea_torchrl.baselines.semexp.networks import make_actor_value
+    >>> from sea_torchrl.baselines.semexp.recipe import SemExpPolicyConfig
+    >>> cfg = SemExpPolicyConfig(grid=32, hidden=16)
+    >>> path = Path(tempfile.mkdtemp()) / "policy.pt"
+    >>> save_policy(path, make_actor_value(48, 32, 16), cfg, local_size=64, seed=3)
+    >>> load_policy(path, local_size=64).training_seed
+    3
+    >>> load_policy(path, local_size=128)
+    Traceback (most recent call last):
+    ...
+    ValueError: ...policy.pt was trained on 64 x 64 local maps; this run's mapping.local_size is 128
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, fields
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import ActorValueOperator
+
+from sea_torchrl.atomic import atomic_write
+from sea_torchrl.baselines.semexp.networks import make_actor_value
+from sea_torchrl.baselines.semexp.observation import CHANNELS, SemExpMaps
+from sea_torchrl.baselines.semexp.recipe import SemExpPolicyConfig
+from sea_torchrl.torch_files import read_torch_file
+
+#: Format tag of ``policy.pt``.
+FORMAT = "sea_torchrl.semexp.policy/1"
+
+
+def save_policy(path: str | Path, model: ActorValueOperator, cfg: SemExpPolicyConfig, local_size: int,
+                seed: int | None = None) -> None:
+    """Write the model's weights with its config, the local map size and the training seed, atomically."""
+    payload = {
+        "format": FORMAT,
+        "policy": asdict(cfg),
+        "local_size": local_size,
+        "recipe": "semexp",
+        "seed": seed,
+        "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+    }
+    atomic_write(path, lambda f: torch.save(payload, f))
+
+
+class SemExpPolicy(TensorDictModuleBase):
+    """``td -> td`` with ``goal``: the global policy at its deterministic goal (tanh of the mean).
+
+    Card: in keys ``semexp_maps`` (from :class:`SemExpMaps`, which :meth:`prepare_env` appends) and
+    ``pose``; out key ``goal`` (..., 2) in [-1, 1]. ``recipe`` and ``training_seed`` name the run for
+    ``evaluate``'s JSON.
+    """
+
+    def __init__(self, model: ActorValueOperator, config: SemExpPolicyConfig, local_size: int,
+                 training_seed: int | None = None) -> None:
+        super().__init__()
+        self.config, self.local_size = config, local_size
+        self.recipe, self.training_seed = "semexp", training_seed
+        self.net = model.get_policy_operator()
+        self.in_keys, self.out_keys = ["semexp_maps", "pose"], ["goal"]
+
+    def prepare_env(self, env: TransformedEnv) -> TransformedEnv:
+        """Append the :class:`SemExpMaps` observation this policy reads to ``env`` (in place; returned)."""
+        env.append_transform(SemExpMaps(self.config.grid, self.local_size))
+        return env
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.net(tensordict)
+
+
+def load_policy(path: str | Path, local_size: int, device: str | torch.device = "cpu") -> SemExpPolicy:
+    """The frozen policy saved by :func:`save_policy`, on ``device``.
+
+    Raises:
+        ValueError: one line naming the file: missing, unreadable, not a SemExp policy, or trained on another
+            local map size.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such policy file (a recipe=semexp run writes <out_dir>/policy.pt)")
+    payload = read_torch_file(path, "policy file (a policy.pt of recipe=semexp)")
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise ValueError(f"{path} is not a SemExp policy of this package (expected format {FORMAT!r})")
+    if payload["local_size"] != local_size:
+        raise ValueError(
+            f"{path} was trained on {payload['local_size']} x {payload['local_size']} local maps; this "
+            f"run's mapping.local_size is {local_size}"
+        )
+    known = {f.name for f in fields(SemExpPolicyConfig)}
+    cfg = SemExpPolicyConfig(**{k: v for k, v in payload["policy"].items() if k in known})
+    model = make_actor_value(CHANNELS, cfg.grid, cfg.hidden)
+    try:
+        model.load_state_dict(payload["model"])
+    except RuntimeError as err:
+        raise ValueError(f"{path}: the weights do not fit its config ({str(err).splitlines()[0]})") from None
+    policy = SemExpPolicy(model.eval().requires_grad_(False), cfg, local_size, payload.get("seed"))
+    return policy.to(device)
