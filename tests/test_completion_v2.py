@@ -73,10 +73,9 @@ def test_confidence_loss_moves_only_the_head():
     conf.sum().backward()
     head = {id(p) for p in net.conf.parameters()}
     for p in net.parameters():
-        if id(p) in head:
-            assert p.grad is not None and p.grad.abs().sum() > 0
-        else:
-            assert p.grad is None
+        assert (p.grad is not None) == (id(p) in head)
+    assert net.conf[-1].weight.grad.abs().sum() > 0  # the zero-initialised last layer learns first
+    assert float(conf.abs().max()) == 0.0  # the head starts at confidence 0.5
 
 
 def test_map_size_must_be_a_multiple_of_8():

@@ -195,3 +195,55 @@ def bootstrap(
         "precision": fig("precision"),
         "area_per_pair": fig("area_per_pair"),
     }
+
+
+def episode_precision(result: dict[str, Any], resamples: int = RESAMPLES, seed: int = 0) -> dict[str, Any]:
+    """Precision of completed area in episodes, ``sum(ASCC - ASCP) / sum(CovC - CovP)``, with CovC - CovP
+    and ASCC - ASCP per episode (means), each with a 95 % bootstrap interval over houses.
+
+    Args:
+        result: an ``evaluate`` JSON with completion on (``covp``, ``ascp``, ``covc``, ``ascc`` each with
+            per-episode ``episodes`` finals, and ``episode_scenes``).
+
+    Examples:
+        >>> r = {"episode_scenes": [0, 1], "covp": {"episodes": [10.0, 20.0]},
+        ...      "ascp": {"episodes": [4.0, 9.0]}, "covc": {"episodes": [14.0, 26.0]},
+        ...      "ascc": {"episodes": [6.0, 12.0]}}
+        >>> episode_precision(r, resamples=10)["precision"]["value"]      # (2 + 3) / (4 + 6)
+        0.5
+    """
+    get = lambda k: torch.tensor(result[k]["episodes"], dtype=torch.float64)  # noqa: E731
+    gain_cov, gain_asc = get("covc") - get("covp"), get("ascc") - get("ascp")
+    scenes = torch.tensor(result["episode_scenes"])
+    houses, inverse = torch.unique(scenes, return_inverse=True)
+    h = len(houses)
+    per = lambda v: torch.zeros(h, dtype=torch.float64).index_add_(0, inverse, v)  # noqa: E731
+    cov, asc, count = per(gain_cov), per(gain_asc), per(torch.ones_like(gain_cov))
+    gen = torch.Generator().manual_seed(seed)
+    draws = torch.randint(h, (resamples, h), generator=gen)
+    ones = torch.ones_like(draws, dtype=torch.float64)
+    w = torch.zeros(resamples, h, dtype=torch.float64).scatter_add_(1, draws, ones)
+    full = torch.ones(1, h, dtype=torch.float64)
+
+    def figs(weights: torch.Tensor) -> dict[str, torch.Tensor]:
+        n = weights @ count
+        return {"precision": (weights @ asc) / (weights @ cov), "covc_minus_covp": (weights @ cov) / n,
+                "ascc_minus_ascp": (weights @ asc) / n}
+
+    point, boot = figs(full), figs(w)
+    out: dict[str, Any] = {"episodes": len(gain_cov), "houses": h}
+    for k in point:
+        lo, hi = torch.nanquantile(boot[k], 0.025).item(), torch.nanquantile(boot[k], 0.975).item()
+        out[k] = {"value": point[k].item(), "low": lo, "high": hi}
+    for k in ("covp", "ascp", "covc", "ascc"):
+        out[k] = float(get(k).mean())
+    return out
+
+
+if __name__ == "__main__":  # python -m sea_torchrl.completion.house_stats <evaluate json>...
+    import json
+    import sys
+
+    for name in sys.argv[1:]:
+        with open(name) as f:
+            print(name, json.dumps(episode_precision(json.load(f)), indent=1))

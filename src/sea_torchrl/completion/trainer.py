@@ -658,13 +658,18 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
     write_json(out / "metrics.json", result)
     write_text(out / "report.md", markdown(report, title=f"recipe={r.name} seed={cfg.seed}: {out}",
                                            timings=result["timings"]))
+    from sea_torchrl.completion.plots import report_png
+
+    houses = report["bootstrap"]["houses"] if report.get("bootstrap") else val_meta["num_scenes"]
+    title = f"val: {val_meta['pairs']} pairs, {houses} houses: {out.name}"
+    report_png(report, out / "reliability.png", title)
     if r.test:
-        result["test"] = test_report(cfg, r, completion, confidence, class_counts, out)
+        result["test"] = score_test_split(cfg, r, completion, confidence, class_counts, out)
         write_json(out / "metrics.json", result)
     return result
 
 
-def test_report(
+def score_test_split(
     cfg: RunConfig,
     recipe: CompletionRecipe,
     completion: torch.nn.Module,
@@ -682,4 +687,8 @@ def test_report(
     report = final_report(scored, class_counts, cfg.env.house.resolution)
     title = f"TEST pairs ({meta['pairs']} from {meta['num_scenes']} test houses), recipe={recipe.name}: {out}"
     write_text(out / "test_report.md", markdown(report, title=title, timings={}))
+    from sea_torchrl.completion.plots import report_png
+
+    title = f"TEST: {meta['pairs']} pairs, {meta['num_scenes']} houses"
+    report_png(report, out / "test_reliability.png", title)
     return {"path": str(path), "pairs": meta["pairs"], "summary": summary(report), "report": report}

@@ -196,6 +196,11 @@ class CompletionNetV2(nn.Module):
         for m in self.modules():
             if isinstance(m, _Block):
                 nn.init.zeros_(m.b[1].weight)  # each block starts as its shortcut
+        # The confidence head starts at logit 0 (confidence 0.5, BCE log 2): drawn by Kaiming like the rest
+        # (the trunk's draws do not depend on this line), then zeroed; a Kaiming-scaled last layer started
+        # the BCE at 1.6 nats and 64 steps only brought it to 0.71, above a constant's 0.67.
+        nn.init.zeros_(self.conf[-1].weight)
+        nn.init.zeros_(self.conf[-1].bias)
         self.fused = False
 
     def _check(self, m_proj: torch.Tensor) -> None:
