@@ -48,6 +48,7 @@ ENTRY_POINTS: dict[str, str] = {
     "bench": "sea_torchrl.bench",
     "viz": "sea_torchrl.viz",
     "calibrate": "sea_torchrl.calibrate",
+    "study": "sea_torchrl.study",
 }
 #: The file whose generated part :func:`write_reference` rewrites.
 DOCS_FILE = Path(__file__).resolve().parents[2] / "docs" / "configuration.md"
