@@ -20,6 +20,7 @@ collects ``env.num_envs x periods`` decisions a batch (sync: a batch is K of tho
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -76,6 +77,7 @@ def collection_rate(
         rate = got / (time.perf_counter() - start)
     finally:
         close_collector(c)
+    print(f"scale: {collector} {rate:.3f} decisions/s", file=sys.stderr, flush=True)  # progress of a long run
     return rate, data.reshape(-1)
 
 
@@ -160,7 +162,7 @@ def learner_rate(cfg: RunConfig, recipe: SACRecipe, reps: int = 5) -> float:
     return 1.0 / update_seconds(Learner(cfg, recipe), batch.to(recipe.device), reps)
 
 
-def run(cfg: RunConfig, periods: int = 2, batches: int = 3, cores: int | None = None) -> str:
+def run(cfg: RunConfig, periods: int = 2, batches: int = 2, cores: int | None = None) -> str:
     """The suite's markdown report (module docstring); ``cores`` = ``os.cpu_count()`` unless given."""
     cores = cores or os.cpu_count() or 1
     cfg = replace(cfg, completion=CompletionConfig(enabled=True))

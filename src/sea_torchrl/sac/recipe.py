@@ -104,7 +104,7 @@ class CollectorConfig:
 
     workers: int = 1  # collector workers; 1 = today's single Collector in this process, no worker at all
     # workers > 1: true = MultiSyncCollector (a batch holds frames_per_batch / workers decisions of every
-    # worker; seeded runs repeat), false = MultiAsyncCollector (a batch is one worker's frames_per_batch)
+    # worker), false = MultiAsyncCollector (a batch is one worker's frames_per_batch, first come first served)
     sync: bool = True
     backend: str = "local"  # local (spawned worker processes here) or ray (Ray actors; pip install .[ray])
     # backend=ray: null starts a local Ray instance; auto or HOST:PORT joins a running cluster (ray start)
