@@ -23,7 +23,8 @@ from hydra.core.config_store import ConfigStore
 from sea_torchrl.cli import command
 from sea_torchrl.config import RunConfig, check
 
-SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "explorers", "scale", "gym_goal")
+SUITES = ("sim", "render", "mapping", "planner", "completion", "train", "explorers", "scale", "gym_goal",
+          "worlds")
 #: The batch sizes of each table of suite=sim and suite=mapping when ``sizes`` is not given.
 DEFAULT_SIZES: dict[str, tuple[int, ...]] = {
     "sim": (1, 16, 64, 256),
@@ -97,6 +98,10 @@ def run(cfg: BenchConfig) -> str:
         from sea_torchrl.benchmarks import explorers
 
         return explorers.run(cfg, sizes=tuple(cfg.sizes) or (16,), periods=cfg.periods)
+    if cfg.suite == "worlds":  # the perception and fusion worlds' cost per low-level step (docs/results.md)
+        from sea_torchrl.benchmarks import worlds
+
+        return worlds.run(cfg, sizes=tuple(cfg.sizes) or (16,))
     if cfg.suite == "gym_goal":  # the gymnasium face vs the TorchRL env (docs/gymnasium.md)
         from sea_torchrl.benchmarks import gym_goal
 
