@@ -124,3 +124,14 @@ def test_evaluate_refuses_a_policy_file_of_another_recipe(tmp_path):
 def test_bad_recipe_values_are_refused_before_work(override, match):
     with pytest.raises(ValueError, match=match):
         to_config(compose_semexp(override))
+
+
+def test_the_examples_of_docs_baselines_md_run():
+    import doctest
+    from pathlib import Path
+
+    text = (Path(__file__).parent.parent / "docs" / "baselines.md").read_text()
+    test = doctest.DocTestParser().get_doctest(text, {}, "docs/baselines.md", None, 0)
+    runner = doctest.DocTestRunner()
+    runner.run(test)
+    assert test.examples and runner.failures == 0

@@ -112,3 +112,14 @@ def test_every_table2_ablation_is_a_real_key_of_recipe_sac(method):
 def test_a_bad_plan_is_refused_naming_the_plans():
     with pytest.raises(ValueError, match="plan must be one of"):
         StudyConfig(plan="table3")
+
+
+def test_the_examples_of_docs_study_md_run():
+    import doctest
+    from pathlib import Path
+
+    text = (Path(__file__).parent.parent / "docs" / "study.md").read_text()
+    test = doctest.DocTestParser().get_doctest(text, {}, "docs/study.md", None, 0)
+    runner = doctest.DocTestRunner()
+    runner.run(test)
+    assert test.examples and runner.failures == 0
