@@ -111,7 +111,7 @@ class OptimConfig:
     # train on one random crop x crop window of the maps per minibatch (0 = whole maps): the nets are fully
     # convolutional, a 64-cell crop costs a quarter of a 128-cell map; evaluation always sees whole maps
     crop: int = 0
-    loss: str = "weighted"  # class imbalance: ce (plain), weighted (class weights), focal (focal loss)
+    loss: str = "focal"  # class imbalance: ce (plain), weighted (class weights), focal (focal loss)
     weight_power: float = 0.5  # weighted: weight (median frequency / frequency)^power, clipped to [0.1, 10]
     focal_gamma: float = 2.0  # focal: the exponent gamma of (1 - p_truth)^gamma
 

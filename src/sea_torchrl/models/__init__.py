@@ -9,7 +9,7 @@ checkpoints. ``docs/models.md`` is the guide::
   (``m_proj -> m_pred`` logits), :class:`ConfidenceNet` (``(m_pred, m_proj) -> confidence`` logits);
 - :mod:`~sea_torchrl.models.completion_v2`: :class:`CompletionNetV2`, one small trunk with features at M/8,
   skip connections and a confidence head (:class:`TrunkConfidence` is that head, called like a
-  ``ConfidenceNet``): the shipped default since issue 15;
+  ``ConfidenceNet``): the recipe's default architecture since issue 15 (the shipped checkpoint stays v1);
 - :mod:`~sea_torchrl.models.completion_ops`: :func:`complete` (``m_cmplt`` from ``m_proj`` and ``m_pred``)
   and the two training losses;
 - :mod:`~sea_torchrl.models.checkpoint`: saving and loading a network pair with its metadata.
