@@ -207,7 +207,7 @@ def markdown(report: dict[str, Any], *, title: str, timings: dict[str, Any]) -> 
     lines = [
         f"# {title}",
         "",
-        f"Val, unseen cells: {report['unseen_cells']}",
+        f"Unseen cells scored: {report['unseen_cells']}",
         "",
         "| predictor | unseen-cell accuracy | mean IoU |",
         "|---|---:|---:|",
