@@ -5,10 +5,10 @@ Every hyperparameter is declared once here, with a one-line doc and a check; whe
 comment says so. ``python -m sea_torchrl.train recipe=semexp recipe.optim.lr=1e-4`` overrides one.
 
 Examples:
-    >>> SemExpRecipe(total_frames=100, rollout=20)
+    >>> SemExpRecipe(total_frames=90, rollout=20)
     Traceback (most recent call last):
     ...
-    ValueError: total_frames (100) must be a multiple of env.num_envs x rollout (1 x 20 in the recipe alone)
+    ValueError: total_frames (90) must be a multiple of env.num_envs x rollout (1 x 20 in the recipe alone)
 """
 
 from __future__ import annotations
