@@ -138,7 +138,7 @@ def test_help_lists_every_key_with_its_doc_type_default_and_allowed(capsys):
 def test_help_of_a_recipe_lists_its_keys():
     text = help_text("train", "sea_torchrl.train", ["recipe=sac"])
     assert "\n  recipe.optim.lr = 0.0003  (float; allowed: > 0)\n" in text
-    assert "recipe=<completion|sac|sac_hour>" in help_text("train", "sea_torchrl.train", [])
+    assert f"recipe=<{'|'.join(sorted(train.RECIPES))}>" in help_text("train", "sea_torchrl.train", [])
 
 
 def test_the_configuration_docs_are_the_generated_reference():
