@@ -95,7 +95,7 @@ def test_mismatches_name_the_file_the_key_and_expected_vs_found(saved):
     torch.save(payload, path)
     with pytest.raises(ValueError, match=rf"c\.pt: key '{head}' expected by the spec, not found"):
         load_completion_checkpoint(path)
-    for key, value, found in (("version", 2, "2"), ("num_classes", 40, "40")):
+    for key, value, found in (("version", 3, "3"), ("num_classes", 40, "40")):  # 1 and 2 are formats
         bad = dict(payload, **{key: value})
         torch.save(bad, path)
         with pytest.raises(ValueError, match=rf"c\.pt: key '{key}' expected .*, found {found}"):
