@@ -1,6 +1,6 @@
 """Which per-cell uncertainty ranks the completed map's wrong cells best (MapEx's ensemble question).
 
-``python -m sea_torchrl.planning.uncertainty_rank [episodes] [periods]`` runs nearest-frontier val episodes
+``python -m sea_torchrl.benchmarks.uncertainty_rank [episodes] [periods]`` runs nearest-frontier val episodes
 with completion on (the shipped checkpoint) and, at every decision after the first, scores the unseen cells
 of each local map by
 
