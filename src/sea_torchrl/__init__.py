@@ -6,7 +6,7 @@ __version__ = "0.1.0"
 
 #: Gymnasium id of the simulator (single env via ``gymnasium.make``, batched via ``gymnasium.make_vec``).
 ENV_ID = "sea_torchrl/IndoorExploration-v0"
-#: Gymnasium id of the goal-level pipeline (``make_env``: one step is one long-term goal period, SEA's reward).
+#: Gymnasium id of the goal-level pipeline (``make_env``: one step is one goal period, SEA's reward).
 GOAL_ENV_ID = "sea_torchrl/SemanticExploration-v0"
 
 if ENV_ID not in _gym.registry:
