@@ -159,6 +159,19 @@ def load_checkpoint(path: str | Path, fingerprint: str) -> dict[str, Any]:
 
 
 # -------------------------------------------------------------------------------------------- outputs
+def finished_run(out: Path, decisions: int, policy_file: str) -> dict[str, Any] | None:
+    """``out/metrics.json``'s content when ``out`` holds a finished run of ``decisions`` decisions (its
+    metrics and its ``policy_file`` written, as a recipe's last step writes them), else None; says so."""
+    metrics = out / "metrics.json"
+    if not (metrics.exists() and (out / policy_file).exists()):
+        return None
+    result = json.loads(metrics.read_text())
+    if result.get("decisions") != decisions:
+        return None
+    print(f"{out} is a finished run ({result['decisions']} decisions): nothing to do")
+    return result
+
+
 def write_json(path: str | Path, value: Any) -> Path:
     """Write ``value`` as indented JSON, atomically; returns the path."""
     return write_text(path, json.dumps(value, indent=1))

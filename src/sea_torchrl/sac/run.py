@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from sea_torchrl.config import RunConfig
-from sea_torchrl.runs import Timings, log_scalars, write_json, write_text
+from sea_torchrl.runs import Timings, finished_run, log_scalars, write_json, write_text
 from sea_torchrl.sac.loop import EPISODE_KEYS, collect_and_learn
 from sea_torchrl.sac.policy_io import save_policy
 from sea_torchrl.sac.recipe import SACRecipe
@@ -58,11 +58,9 @@ def run(cfg: RunConfig, recipe: SACRecipe, out_dir: str | Path) -> dict[str, Any
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     metrics_path = out / "metrics.json"
-    if metrics_path.exists() and (out / POLICY_FILE).exists():
-        result = json.loads(metrics_path.read_text())
-        if result.get("decisions") == recipe.total_frames:
-            print(f"{out} is a finished run ({result['decisions']} decisions): nothing to do")
-            return {**result, "summary": headline(result)}
+    done = finished_run(out, recipe.total_frames, POLICY_FILE)
+    if done is not None:
+        return {**done, "summary": headline(done)}
     timings = Timings()
     trained = collect_and_learn(cfg, recipe, out, timings)
     save_policy(out / POLICY_FILE, trained["actor"], recipe.policy, cfg.mapping.local_size, recipe.name,
