@@ -55,3 +55,22 @@ def read_torch_file(path: str | Path, what: str) -> Any:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises pickle, zip, EOF and runtime errors for bad files
         raise ValueError(f"{path} is not a readable {what}: {unreadable_reason(err)}") from None
+
+
+def read_policy_file(path: str | Path, recipe: str, label: str, file_format: str,
+                     local_size: int) -> dict[str, Any]:
+    """The payload of a frozen policy file a ``recipe`` run wrote (``<out_dir>/policy.pt``), checked: it
+    exists, is readable, carries ``file_format`` (``label`` names the policy kind in the error, e.g. "SAC")
+    and was trained on ``local_size`` x ``local_size`` local maps; else one ValueError naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such policy file (a recipe={recipe} run writes <out_dir>/policy.pt)")
+    payload = read_torch_file(path, f"policy file (a policy.pt of recipe={recipe})")
+    if not isinstance(payload, dict) or payload.get("format") != file_format:
+        raise ValueError(f"{path} is not a {label} policy of this package (expected format {file_format!r})")
+    if payload["local_size"] != local_size:
+        raise ValueError(
+            f"{path} was trained on {payload['local_size']} x {payload['local_size']} local maps; this "
+            f"run's mapping.local_size is {local_size}"
+        )
+    return payload

@@ -35,7 +35,7 @@ from sea_torchrl.atomic import atomic_write
 from sea_torchrl.sac.features import PolicyFeatures, map_channels
 from sea_torchrl.sac.networks import make_actor_critic
 from sea_torchrl.sac.recipe import PolicyConfig
-from sea_torchrl.torch_files import read_torch_file
+from sea_torchrl.torch_files import read_policy_file
 
 #: Format tag of ``policy.pt``.
 FORMAT = "sea_torchrl.sac.policy/1"
@@ -94,16 +94,7 @@ def load_policy(path: str | Path, local_size: int, device: str | torch.device = 
             on another local map size.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such policy file (a recipe=sac run writes <out_dir>/policy.pt)")
-    payload = read_torch_file(path, "policy file (a policy.pt of recipe=sac)")
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a SAC policy of this package (expected format {FORMAT!r})")
-    if payload["local_size"] != local_size:
-        raise ValueError(
-            f"{path} was trained on {payload['local_size']} x {payload['local_size']} local maps; this "
-            f"run's mapping.local_size is {local_size}"
-        )
+    payload = read_policy_file(path, "sac", "SAC", FORMAT, local_size)
     known = {f.name for f in fields(PolicyConfig)}
     cfg = PolicyConfig(**{k: v for k, v in payload["policy"].items() if k in known})
     features, actor = make_policy_modules(cfg, local_size)

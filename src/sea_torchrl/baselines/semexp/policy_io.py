@@ -36,7 +36,7 @@ from sea_torchrl.atomic import atomic_write
 from sea_torchrl.baselines.semexp.networks import make_actor_value
 from sea_torchrl.baselines.semexp.observation import CHANNELS, SemExpMaps
 from sea_torchrl.baselines.semexp.recipe import SemExpPolicyConfig
-from sea_torchrl.torch_files import read_torch_file
+from sea_torchrl.torch_files import read_policy_file
 
 #: Format tag of ``policy.pt``.
 FORMAT = "sea_torchrl.semexp.policy/1"
@@ -91,16 +91,7 @@ def load_policy(path: str | Path, local_size: int, device: str | torch.device = 
             local map size.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such policy file (a recipe=semexp run writes <out_dir>/policy.pt)")
-    payload = read_torch_file(path, "policy file (a policy.pt of recipe=semexp)")
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a SemExp policy of this package (expected format {FORMAT!r})")
-    if payload["local_size"] != local_size:
-        raise ValueError(
-            f"{path} was trained on {payload['local_size']} x {payload['local_size']} local maps; this "
-            f"run's mapping.local_size is {local_size}"
-        )
+    payload = read_policy_file(path, "semexp", "SemExp", FORMAT, local_size)
     known = {f.name for f in fields(SemExpPolicyConfig)}
     cfg = SemExpPolicyConfig(**{k: v for k, v in payload["policy"].items() if k in known})
     model = make_actor_value(CHANNELS, cfg.grid, cfg.hidden)
