@@ -128,6 +128,11 @@ def save_completion_checkpoint(
         },
         "meta": meta,
     }
+    return _write_checkpoint(path, payload, sidecar)
+
+
+def _write_checkpoint(path: Path, payload: dict[str, Any], sidecar: dict[str, Any]) -> Path:
+    """Write ``payload`` to ``path`` and its JSON ``sidecar`` beside it, each atomically; returns ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(path, lambda f: torch.save(payload, f))
     text = json.dumps(sidecar, indent=1).encode()
@@ -224,11 +229,7 @@ def _save_v2(path: Path, completion: CompletionNetV2, confidence: nn.Module, met
         "confidence": {"shared_trunk": True},
         "meta": meta,
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, lambda f: torch.save(payload, f))
-    text = json.dumps(sidecar, indent=1).encode()
-    atomic_write(path.with_suffix(".json"), lambda f: f.write(text))
-    return path
+    return _write_checkpoint(path, payload, sidecar)
 
 
 def _load_v2(
