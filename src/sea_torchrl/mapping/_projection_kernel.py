@@ -148,13 +148,15 @@ def _project_pixels(arrays: _ProjectArrays) -> int:  # pragma: no cover - compil
     new = np.empty((n, rows, w), np.uint8)
     order = np.empty((n, pixels + 1), np.int32)  # each env's listed pixels (+1: a branch-free compaction)
     pixel_quality = np.zeros((n, w), np.uint8)  # each env's current row of qualities (0 without)
+    pixel_range, pixel_cos = np.empty((n, w), np.float32), np.empty((n, w), np.float32)  # its work rows
     listed = np.zeros(n + 1, np.int64)  # then the offset of each env's part of the lists
     for i in numba.prange(n):
         col0, row0, gain_col, gain_row = start[i, 0], start[i, 1], step_col[i], step_row[i]
         q_row = pixel_quality[i]
         for r in range(rows):
             if rated:
-                view_quality_row(depth[i], first_row + r, left, up, ray, slope_col, slope_row, near, q_row)
+                view_quality_row(depth[i], first_row + r, left, up, ray, slope_col, slope_row, near,
+                                 pixel_range[i], pixel_cos[i], q_row)
             gain = level_per_metre[r]
             d_row, s_row = depth[i, first_row + r], semantic[i, first_row + r]
             c_row, k_row = cell[i, r], key[i, r]

@@ -2,11 +2,13 @@
 (``sim.viewpoint_noise`` in :data:`sea_torchrl.twins.TWINS`), the same numbers in one pass per frame.
 
 A thread takes whole frames. Per frame it hashes the field's grid nodes (normals and wrong-class words) and
-interpolates the normals along the columns once; then, per row, it reads range and incidence from the depth
-rows above, at and below (the arithmetic of :func:`sea_torchrl.camera.view_geometry`, operation by
-operation in float32), thresholds the field, hashes each pixel's word (depth noise, bleed byte, missing draw)
-and writes the misread labels and the noisy depth; then it bleeds the frame (the uniform model's
-:func:`~sea_torchrl.sim._segmentation_kernel.bleed_frame`) and leaves the missing pixels void.
+interpolates the normals along the columns once, and where the field is persistent finds the world patch of
+every pixel and hashes each patch once; then, per row, it reads range and incidence from the depth rows
+above, at and below (the arithmetic of :func:`sea_torchrl.camera.view_geometry`, operation by operation in
+float32), thresholds the field, hashes each pixel's word (depth noise, bleed byte, missing draw) and writes
+the misread labels and the noisy depth; then it bleeds the frame (the uniform model's
+:func:`~sea_torchrl.sim._segmentation_kernel.bleed_frame`) and leaves the missing pixels void. The row loops
+are branch-free where they can be, so that the compiler vectorises them.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numba
 import numpy as np
 import torch
 
+from sea_torchrl._view_geometry_kernel import view_geometry_row
 from sea_torchrl.backend import kernel_threads
 from sea_torchrl.camera import Camera, pixel_ray_slopes, ray_lengths
 from sea_torchrl.sim._noise_tables import (
@@ -46,7 +49,10 @@ from sea_torchrl.sim._segmentation_kernel import bleed_frame
 _U = np.uint64
 _GOLDEN, _MIX1, _MIX2 = (_U(word % 2**64) for word in (GOLDEN, MIX1, MIX2))
 _S0, _S1, _S2 = (_U(shift) for shift in SHIFTS)
-_SIMILAR, _SIMILAR_COUNT = SIMILAR_TABLE.numpy(), SIMILAR_COUNT.numpy()
+# int32 (the wrong-class loop's arithmetic is 32-bit, which vectorises better on AVX2), the table flat.
+_SIMILAR = SIMILAR_TABLE.to(torch.int32).view(-1).numpy()
+_SIMILAR_COUNT = SIMILAR_COUNT.to(torch.int32).numpy()
+_SIMILAR_WIDTH = SIMILAR_TABLE.shape[1]
 
 
 class _ViewArrays(NamedTuple):
@@ -67,8 +73,8 @@ class _ViewArrays(NamedTuple):
     row_after: np.ndarray  # (h,) float32
     row_nearest: np.ndarray  # (h,) int64
     normals: np.ndarray  # (4096,) float32 NORMAL_QUANTILES
-    similar: np.ndarray  # (41, G) int64 SIMILAR_TABLE
-    similar_count: np.ndarray  # (41,) int64 SIMILAR_COUNT
+    similar: np.ndarray  # (41 * G,) int32 SIMILAR_TABLE, flat
+    similar_count: np.ndarray  # (41,) int32 SIMILAR_COUNT
     world_pose: np.ndarray  # (n, 4) float32 WorldFrames.pose (zeros when the field is not persistent)
     world_keys: np.ndarray  # (n, 2) uint64 WorldFrames.keys
     depth_out: np.ndarray  # (n, h, w) float32, written where depth noise is on
@@ -162,30 +168,103 @@ def _hash(key, counter):  # pragma: no cover - compiled; tested as above
 
 
 @numba.njit(cache=True, inline="always")
-def _wrong_class(label, word, similar, similar_count, lookalike_max):  # pragma: no cover - compiled
-    """The class a misread pixel of class ``label`` (1..40) takes under its node's ``word``."""
-    pick = np.int64(word & _U(0xFFFF))
-    count = similar_count[label]
-    if np.int64((word >> _U(LOOKALIKE_SHIFT)) & _U(0xFFFFFF)) < lookalike_max and count > 0:
-        return np.uint8(similar[label, (pick * count) >> 16])
-    return np.uint8((np.int64(label) + ((pick * 39) >> 16)) % 40 + 1)
+def _class_draw(word, lookalike_max):  # pragma: no cover - compiled; tested as above
+    """What a class word decides: which class (its 16-bit pick, int32) and whether a look-alike."""
+    return np.int32(word & _U(0xFFFF)), np.int64((word >> _U(LOOKALIKE_SHIFT)) & _U(0xFFFFFF)) < lookalike_max
 
 
 @numba.njit(cache=True, inline="always")
-def _slope_derivative(z, before, after, has_before, has_after, step):  # pragma: no cover - compiled
-    """``dz / d(slope)`` from the neighbours before and after (used where they exist and read > 0)."""
-    valid_before = has_before and before > 0
-    valid_after = has_after and after > 0
-    zb = before if valid_before else z
-    za = after if valid_after else z
-    pixels = np.float32(valid_before) + np.float32(valid_after)
-    return (zb - za) / max(pixels * step, step)
+def _wrong_class(label, pick, look, similar, similar_count):  # pragma: no cover - compiled; tested as above
+    """The class a misread pixel of class ``label`` (0..40) takes under its node's draw ``(pick, look)``
+    (:func:`_class_draw`), branch-free: a label without look-alikes reads its table row's first entry,
+    itself, and takes the other class."""
+    label = np.int32(label)
+    count = similar_count[label]
+    lookalike = similar[label * np.int32(_SIMILAR_WIDTH) + ((pick * count) >> 16)]
+    # (label + shift) % 40 + 1 for label + shift < 80, without a division.
+    shifted = label + ((pick * np.int32(39)) >> 16)
+    other = shifted - np.int32(40) * np.int32(shifted >= 40) + 1
+    return np.uint8(lookalike if look & (count > 0) else other)
 
 
-@numba.njit(parallel=True, cache=True, nogil=True)
+@numba.njit(cache=True, inline="always")
+def _patch(field_key, class_key, ix, iy):  # pragma: no cover - compiled; tested as above
+    """The field normal's word and the class word of world patch ``(ix, iy)`` (patch indices)."""
+    ix, iy = np.int64(ix), np.int64(iy)
+    return _hash(_hash(field_key, ix), iy), _hash(_hash(class_key, ix), iy)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _world_patches(  # pragma: no cover - compiled; tested against the torch ops (TWINS)
+    depth, slope_col, px, py, cs, sn, patch_inv, field_key, class_key, normals, lookalike_max
+):
+    """The world patch of every pixel of one frame (:class:`WorldFrames`) and the patches' numbers, each
+    patch hashed once.
+
+    Args:
+        depth: (h, w) float32 exact depth, metres; slope_col: (w,) float32 the columns' left slopes.
+        px, py, cs, sn: float32 the camera's position (metres) and the cosine and sine of its heading.
+        patch_inv: float32 patches per metre; field_key, class_key: uint64 the episode's world keys.
+        normals: (4096,) float32 NORMAL_QUANTILES; lookalike_max: int64 (ViewpointKnobs).
+
+    Returns:
+        ``(cell, normal, pick, look)``: (h * w,) int32 each pixel's entry in the tables, and per entry the
+        patch's float32 field normal and its class word's draw (:func:`_class_draw`). The tables span the
+        box of patches the frame sees (a few hundred are seen, the box holds some thousands at 0.25 m
+        patches and 5 m range); where the box holds more entries than the frame has pixels (tiny patches),
+        one entry per pixel.
+    """
+    h, w = depth.shape
+    m = h * w
+    xs, ys = np.empty(m, np.int32), np.empty(m, np.int32)
+    for r in range(h):  # int32: float32 -> int64 does not vectorise without AVX-512
+        for c in range(w):
+            z = depth[r, c]
+            lateral = z * slope_col[c]
+            xs[r * w + c] = np.int32(np.floor(((px + cs * z) - sn * lateral) * patch_inv))
+            ys[r * w + c] = np.int32(np.floor(((py + sn * z) + cs * lateral) * patch_inv))
+    x0, y0 = xs.min(), ys.min()
+    span_x, span_y = np.int64(xs.max()) - x0 + 1, np.int64(ys.max()) - y0 + 1
+    cell = np.empty(m, np.int32)
+    boxed = span_x * span_y <= m
+    entries = span_x * span_y if boxed else m
+    normal, pick = np.empty(entries, np.float32), np.empty(entries, np.int32)
+    look = np.empty(entries, np.bool_)
+    if not boxed:
+        for k in range(m):
+            cell[k] = k
+            f, word = _patch(field_key, class_key, xs[k], ys[k])
+            normal[k] = normals[f >> _U(NORMAL_SHIFT)]
+            pick[k], look[k] = _class_draw(word, lookalike_max)
+        return cell, normal, pick, look
+    for k in range(m):
+        cell[k] = (xs[k] - x0) * span_y + (ys[k] - y0)
+    seen = np.zeros(entries, np.bool_)
+    for k in range(m):
+        seen[cell[k]] = True
+    for a in range(span_x):
+        for b in range(span_y):
+            t = a * span_y + b
+            if seen[t]:
+                f, word = _patch(field_key, class_key, x0 + a, y0 + b)
+                normal[t] = normals[f >> _U(NORMAL_SHIFT)]
+                pick[t], look[t] = _class_draw(word, lookalike_max)
+    return cell, normal, pick, look
+
+
+# error_model="numpy": the geometry's divisions (by numbers >= a positive floor) skip Python's zero-division
+# check, a branch per division that keeps the rows' loops from vectorising.
+@numba.njit(parallel=True, cache=True, nogil=True, error_model="numpy")
 def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torch ops (TWINS)
     """Noisy frames of the :class:`_ViewArrays` ``a`` into ``a.depth_out`` and ``a.labels_out``, with the
-    :class:`_ViewScalars` ``s``."""
+    :class:`_ViewScalars` ``s``.
+
+    A thread takes whole frames. Per frame: the blob field's grid nodes, and where the field is persistent
+    the world patch of every pixel, each patch hashed once (:func:`_world_patches`). Then per row, in
+    branch-free loops the compiler vectorises: the range and incidence
+    (:func:`~sea_torchrl._view_geometry_kernel.view_geometry_row`), the misread threshold and field, the
+    pixels' words; scalar only the wrong class of a misread pixel. Last the bleed and the missing pixels.
+    """
     # Unpacked first: numba 0.68 drops stores into a tuple's array field (a.x[i] = v) inside prange.
     (depths, semantic, keys, slope_col, slope_row, ray, col_first, col_before, col_after, col_nearest,
      row_first, row_before, row_after, row_nearest, normals, similar, similar_count, world_pose,
@@ -194,18 +273,21 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
      depth_scale, max_depth, step_col, step_row, row_nodes, col_nodes, world_weight, frame_weight,
      patch_inv) = s
     n, h, w = semantic.shape
-    one, zero = np.float32(1.0), np.float32(0.0)
+    one, zero, near_m = np.float32(1.0), np.float32(0.0), np.float32(NEAR_M)
     use_depth = depth_scale > zero
     use_pixels = use_bleed or missing_max > 0 or use_depth
     geometry = misread or use_depth
     persistent = world_weight > zero
+    no_cell, no_normal, no_pick, no_look = (np.empty(0, np.int32), np.empty(0, np.float32),
+                                            np.empty(0, np.int32), np.empty(0, np.bool_))
     for i in numba.prange(n):
         key = keys[i]
         px, py, cs, sn = world_pose[i, 0], world_pose[i, 1], world_pose[i, 2], world_pose[i, 3]
         world_field_key, world_class_key = world_keys[i, 0], world_keys[i, 1]
-        depth, labels, out = depths[i], semantic[i], labels_out[i].ravel()
+        depth, labels, out, noisy_depth = depths[i], semantic[i], labels_out[i].ravel(), depth_out[i]
         along = np.empty((row_nodes, w), np.float32)
-        words = np.empty((row_nodes, col_nodes), np.uint64)
+        node_pick = np.empty((row_nodes, col_nodes), np.int32)
+        node_look = np.empty((row_nodes, col_nodes), np.bool_)
         if misread:
             field_key, class_key = _hash(key, STREAM_FIELD), _hash(key, STREAM_CLASS)
             normal = np.empty((row_nodes, col_nodes), np.float32)
@@ -213,7 +295,8 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
                 for col in range(col_nodes):
                     node = row * col_nodes + col
                     normal[row, col] = normals[_hash(field_key, node) >> _U(NORMAL_SHIFT)]
-                    words[row, col] = _hash(class_key, node)
+                    draw = _class_draw(_hash(class_key, node), lookalike_max)
+                    node_pick[row, col], node_look[row, col] = draw
                 for c in range(w):
                     j = col_first[c]
                     along[row, c] = normal[row, j] * col_before[c] + normal[row, j + 1] * col_after[c]
@@ -221,47 +304,48 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
         first = np.empty(h * w, np.uint8) if use_bleed else out
         coins = np.empty(h * w, np.uint8)
         missing = np.empty(h * w, np.bool_)
-        noisy_depth = depth_out[i]
+        distance, cos = np.zeros(w, np.float32), np.zeros(w, np.float32)
+        field, threshold = np.empty(w, np.float32), np.empty(w, np.float32)
+        if persistent:
+            world_cell, world_normal, world_pick, world_look = _world_patches(
+                depth, slope_col, px, py, cs, sn, patch_inv, world_field_key, world_class_key, normals,
+                lookalike_max)
+        else:
+            world_cell, world_normal, world_pick, world_look = no_cell, no_normal, no_pick, no_look
         for r in range(h):
-            up, down = max(r - 1, 0), min(r + 1, h - 1)
-            i0, i1 = row_first[r], row_first[r] + 1
-            wb, wa, node_row = row_before[r], row_after[r], row_nearest[r]
-            b = slope_row[r]
-            for c in range(w):
-                z = depth[r, c]
-                distance = cos = zero
-                if geometry and z > zero:
-                    left, right = max(c - 1, 0), min(c + 1, w - 1)
-                    p = _slope_derivative(z, depth[r, left], depth[r, right], c > 0, c < w - 1, step_col)
-                    q = _slope_derivative(z, depth[up, c], depth[down, c], r > 0, r < h - 1, step_row)
-                    t = (z + p * slope_col[c]) + q * b
-                    norm = np.sqrt((t * t + p * p) + q * q)
-                    cos = min(z / max(norm * ray[r, c], np.float32(1e-12)), one)
-                    distance = z * ray[r, c]
-                label = labels[r, c]
-                if misread and label > 0:
-                    field = along[i0, c] * wb + along[i1, c] * wa
-                    class_word = words[node_row, col_nearest[c]]
-                    if persistent:  # the world patch the ray hits (WorldFrames), camera_to_world's order
-                        lateral = z * slope_col[c]
-                        ix = np.int64(np.floor(((px + cs * z) - sn * lateral) * patch_inv))
-                        iy = np.int64(np.floor(((py + sn * z) + cs * lateral) * patch_inv))
-                        patch = _hash(_hash(world_field_key, ix), iy)
-                        field = normals[patch >> _U(NORMAL_SHIFT)] * world_weight + field * frame_weight
-                        class_word = _hash(_hash(world_class_key, ix), iy)
-                    threshold = ((distance - np.float32(NEAR_M)) * slope_range + z_near) + (
-                        (one - cos) * slope_oblique)
-                    if field < threshold:
-                        label = _wrong_class(label, class_word, similar, similar_count, lookalike_max)
-                k = r * w + c
-                first[k] = label
-                if use_pixels:
-                    word = _hash(pixel_key, k)
-                    coins[k] = np.uint8(word & _U(0xFF))
-                    missing[k] = np.int64((word >> _U(MISSING_SHIFT)) & _U(0xFFFFFF)) < missing_max
+            if geometry:
+                view_geometry_row(depth, r, slope_col, slope_row, ray, step_col, step_row, distance, cos)
+            base = r * w
+            if misread:
+                i0, i1 = row_first[r], row_first[r] + 1
+                wb, wa, node_row = row_before[r], row_after[r], row_nearest[r]
+                for c in range(w):
+                    field[c] = along[i0, c] * wb + along[i1, c] * wa
+                    threshold[c] = ((distance[c] - near_m) * slope_range + z_near) + (
+                        (one - cos[c]) * slope_oblique)
+                if persistent:
+                    for c in range(w):
+                        patch_normal = world_normal[world_cell[base + c]]
+                        field[c] = patch_normal * world_weight + field[c] * frame_weight
+                for c in range(w):  # every pixel's wrong class, then a select: no branch to mispredict
+                    if persistent:
+                        entry = world_cell[base + c]
+                        pick, look = world_pick[entry], world_look[entry]
+                    else:
+                        pick, look = node_pick[node_row, col_nearest[c]], node_look[node_row, col_nearest[c]]
+                    label = labels[r, c]
+                    wrong = _wrong_class(label, pick, look, similar, similar_count)
+                    first[base + c] = wrong if (label > 0) & (field[c] < threshold[c]) else label
+            else:
+                first[base : base + w] = labels[r]
+            if use_pixels:
+                for c in range(w):
+                    word = _hash(pixel_key, base + c)
+                    coins[base + c] = np.uint8(word & _U(0xFF))
+                    missing[base + c] = np.int64((word >> _U(MISSING_SHIFT)) & _U(0xFFFFFF)) < missing_max
                     if use_depth:
-                        factor = max((distance * depth_scale) * normals[word >> _U(NORMAL_SHIFT)] + one, zero)
-                        noisy = factor * z
+                        eps = normals[word >> _U(NORMAL_SHIFT)]
+                        noisy = max((distance[c] * depth_scale) * eps + one, zero) * depth[r, c]
                         noisy_depth[r, c] = zero if noisy > max_depth else noisy
         if use_bleed:
             bleed_frame(first, out, coins, side, w, coin_max)
