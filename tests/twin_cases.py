@@ -118,7 +118,8 @@ def _viewpoint_noise(seed: int):
     steps, holes (no reading) and far readings, random labels with a void patch, random frame keys; by seed
     misreads (off every 4th), blob size 5, 16 or 1, the bleed threshold 77, 256, 1 or 0, missing pixels
     (off every 3rd), depth noise (off every 5th) with or without a range cut, the persistent world field
-    off, at 0.7 or alone (patches of 0.25, 0.1 or 0.4 m, poses about the origin)."""
+    off, at 0.7 or alone (patches of 0.25, 0.1 or 0.4 m, poses about the origin: at 0.1 m a frame's box of
+    patches holds more than its 777 pixels, so the kernel takes its one-entry-per-pixel table)."""
     from sea_torchrl.camera import Camera  # noqa: PLC0415
     from sea_torchrl.categories import NUM_CLASSES  # noqa: PLC0415
     from sea_torchrl.sim._viewpoint_noise import world_frames  # noqa: PLC0415

@@ -2,7 +2,7 @@
 per-pixel view quality, the same bytes as the torch ops give (``tests/test_twins.py``, through
 ``mapping.project_frame`` with ``near_range``).
 
-The range and incidence cosine are :func:`sea_torchrl._view_geometry_kernel.view_geometry_row`'s
+The range and incidence cosine are :func:`sea_torchrl.camera_kernel.view_geometry_row`'s
 (``view_geometry``'s float32 operations in their order); the quality's arithmetic follows in a branch-free
 loop that the compiler vectorises.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from sea_torchrl._view_geometry_kernel import view_geometry_row
+from sea_torchrl.camera_kernel import view_geometry_row
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")

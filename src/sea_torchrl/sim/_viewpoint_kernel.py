@@ -21,7 +21,7 @@ import numba
 import numpy as np
 import torch
 
-from sea_torchrl._view_geometry_kernel import view_geometry_row
+from sea_torchrl.camera_kernel import view_geometry_row
 from sea_torchrl.backend import kernel_threads
 from sea_torchrl.camera import Camera, pixel_ray_slopes, ray_lengths
 from sea_torchrl.sim._noise_tables import (
@@ -262,7 +262,7 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
     A thread takes whole frames. Per frame: the blob field's grid nodes, and where the field is persistent
     the world patch of every pixel, each patch hashed once (:func:`_world_patches`). Then per row, in
     branch-free loops the compiler vectorises: the range and incidence
-    (:func:`~sea_torchrl._view_geometry_kernel.view_geometry_row`), the misread threshold and field, the
+    (:func:`~sea_torchrl.camera_kernel.view_geometry_row`), the misread threshold and field, the
     pixels' words; scalar only the wrong class of a misread pixel. Last the bleed and the missing pixels.
     """
     # Unpacked first: numba 0.68 drops stores into a tuple's array field (a.x[i] = v) inside prange.
