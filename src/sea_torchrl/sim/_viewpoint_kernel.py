@@ -21,9 +21,9 @@ import numba
 import numpy as np
 import torch
 
-from sea_torchrl.camera_kernel import view_geometry_row
 from sea_torchrl.backend import kernel_threads
 from sea_torchrl.camera import Camera, pixel_ray_slopes, ray_lengths
+from sea_torchrl.camera_kernel import view_geometry_row
 from sea_torchrl.sim._noise_tables import (
     GOLDEN,
     LOOKALIKE_SHIFT,
@@ -306,6 +306,7 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
         missing = np.empty(h * w, np.bool_)
         distance, cos = np.zeros(w, np.float32), np.zeros(w, np.float32)
         field, threshold = np.empty(w, np.float32), np.empty(w, np.float32)
+        row_pick, row_look = np.empty(w, np.int32), np.empty(w, np.bool_)
         if persistent:
             world_cell, world_normal, world_pick, world_look = _world_patches(
                 depth, slope_col, px, py, cs, sn, patch_inv, world_field_key, world_class_key, normals,
@@ -327,15 +328,19 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
                     for c in range(w):
                         patch_normal = world_normal[world_cell[base + c]]
                         field[c] = patch_normal * world_weight + field[c] * frame_weight
-                for c in range(w):  # every pixel's wrong class, then a select: no branch to mispredict
-                    if persistent:
+                if persistent:  # each pixel's class draw: its world patch's, or its nearest node's
+                    for c in range(w):
                         entry = world_cell[base + c]
-                        pick, look = world_pick[entry], world_look[entry]
-                    else:
-                        pick, look = node_pick[node_row, col_nearest[c]], node_look[node_row, col_nearest[c]]
-                    label = labels[r, c]
-                    wrong = _wrong_class(label, pick, look, similar, similar_count)
-                    first[base + c] = wrong if (label > 0) & (field[c] < threshold[c]) else label
+                        row_pick[c], row_look[c] = world_pick[entry], world_look[entry]
+                else:
+                    for c in range(w):
+                        j = col_nearest[c]
+                        row_pick[c], row_look[c] = node_pick[node_row, j], node_look[node_row, j]
+                here, misread_row = labels[r], first[base : base + w]
+                for c in range(w):  # every pixel's wrong class, then a select: no branch to mispredict
+                    label = here[c]
+                    wrong = _wrong_class(label, row_pick[c], row_look[c], similar, similar_count)
+                    misread_row[c] = wrong if (label > 0) & (field[c] < threshold[c]) else label
             else:
                 first[base : base + w] = labels[r]
             if use_pixels:
