@@ -36,9 +36,9 @@ from sea_torchrl.episodes import SPLIT_SIZES, Episode, EpisodeFile, load_episode
 from sea_torchrl.runs import fingerprint, write_json, write_text
 
 POLICIES = ("random", "nearest_frontier", "utility_frontier", "confidence_frontier", "mapex", "pipe", "sac",
-            "semexp")
+            "semexp", "impact")
 #: The learned policies: each reads a ``checkpoint`` (the ``policy.pt`` its recipe wrote).
-LEARNED_POLICIES = ("sac", "semexp")
+LEARNED_POLICIES = ("sac", "semexp", "impact")
 #: The prediction-guided explorers (issue 20), whose gain kind is ``gain`` and settings ``prediction.*``.
 PREDICTION_POLICIES = ("mapex", "pipe")
 METRICS = ("covp", "ascp")
@@ -150,10 +150,10 @@ def make_policy(cfg: EvaluateConfig, resolution: float):
     agent = cfg.env.house.agent_radius
     if cfg.policy == "sac":
         return load_sac_policy(cfg)
-    if cfg.policy == "semexp":
+    if cfg.policy in ("semexp", "impact"):  # one global policy network, two rewards
         from sea_torchrl.baselines.semexp.policy_io import load_policy
 
-        return load_policy(cfg.checkpoint, cfg.mapping.local_size, cfg.device)
+        return load_policy(cfg.checkpoint, cfg.mapping.local_size, cfg.device, recipe=cfg.policy)
     if cfg.policy in PREDICTION_POLICIES:
         return make_prediction_explorer(cfg, resolution)
     if cfg.policy == "random":

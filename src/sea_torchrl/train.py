@@ -29,6 +29,8 @@ Recipes:
   if needed, trains the completion then the confidence network, reports on val.
 - ``semexp`` (:mod:`sea_torchrl.baselines.semexp`, ``docs/baselines.md``): the SemExp-style global policy,
   PPO on the increase of explored area, then evaluated on val.
+- ``impact`` (:mod:`sea_torchrl.baselines.impact`, ``docs/baselines.md``): the same policy and PPO on the
+  impact reward (a learned feature of the depth view, its change over a visit count), then val.
 
 Examples:
     >>> from sea_torchrl.completion.trainer import CompletionRecipe
@@ -49,6 +51,8 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from sea_torchrl.atomic import atomic_write
+from sea_torchrl.baselines.impact import run as impact_run
+from sea_torchrl.baselines.impact.recipe import ImpactRecipe
 from sea_torchrl.baselines.semexp import run as semexp_run
 from sea_torchrl.baselines.semexp.recipe import SemExpRecipe
 from sea_torchrl.cli import command
@@ -69,6 +73,7 @@ class Recipe:
 #: Recipe name -> schema and run function; each also has ``recipes/recipe/<name>.yaml``.
 RECIPES: dict[str, Recipe] = {
     "completion": Recipe(completion_trainer.CompletionRecipe, completion_trainer.run),
+    "impact": Recipe(ImpactRecipe, impact_run.run),
     "sac": Recipe(SACRecipe, sac_run.run),
     "sac_hour": Recipe(SACRecipe, sac_run.run),
     "semexp": Recipe(SemExpRecipe, semexp_run.run),

@@ -20,7 +20,8 @@ ACTIONS = ("run", "status")
 class StudyConfig:
     """``python -m sea_torchrl.study [status] plan=<name>``: run a declared plan, or print its status."""
 
-    plan: str = ""  # one of PLANS (sea_torchrl.study.plans): smoke, table1, table2, tune_sea, tune_semexp
+    # one of PLANS (sea_torchrl.study.plans): smoke, table1, table2, tune_sea, tune_semexp, tune_impact
+    plan: str = ""
     action: str = "run"  # run or status (the word status before the overrides sets it)
     budget: int = 0  # low-level env-steps per training run; 0 = the plan's (table1 / table2: 200000)
     seeds: list[int] = field(default_factory=list)  # training seeds; [] = the plan's (tables: [0, 1, 2])

@@ -85,6 +85,7 @@ class Plan:
 
 SEA = Method("sea", policy="sac", recipe="sac")
 SEMEXP = Method("semexp", policy="semexp", recipe="semexp")
+IMPACT = Method("impact", policy="impact", recipe="impact")
 #: The controls of Table I: no learning, evaluated only.
 CONTROLS = (
     Method("random", policy="random"),
@@ -119,12 +120,14 @@ def _tuning(name: str, base: Method, variants: tuple[tuple[str, ...], ...]) -> P
 
 
 PLANS: dict[str, Plan] = {
-    "table1": Plan("table1", (SEA, SEMEXP, *CONTROLS)),
+    "table1": Plan("table1", (SEA, SEMEXP, IMPACT, *CONTROLS)),
     "table2": Plan("table2", (SEA, *ABLATIONS)),
     "tune_sea": _tuning("tune_sea", SEA, (
         (), ("recipe.optim.lr=1e-4",), ("recipe.optim.alpha_init=0.05",), ("recipe.optim.gamma=0.9",))),
     "tune_semexp": _tuning("tune_semexp", SEMEXP, (
         (), ("recipe.optim.lr=1e-4",), ("recipe.optim.lr=2.5e-4",), ("recipe.optim.entropy_coeff=0.01",))),
+    "tune_impact": _tuning("tune_impact", IMPACT, (
+        (), ("recipe.optim.lr=1e-4",), ("recipe.impact.coeff=0.05",), ("recipe.impact.cell_size=0.5",))),
     # The default test's plan: a trained row and a control, 1 seed, 200 env-steps, 2 val episodes, tiny maps.
     "smoke": Plan(
         "smoke",

@@ -78,9 +78,14 @@ def make_advantage(value: Any, o: PPOConfig) -> GAE:
 
 
 class Learner:
-    """The actor-value networks, ``ClipPPOLoss``, ``GAE`` and Adam; :meth:`update` per rollout."""
+    """The actor-value networks, ``ClipPPOLoss``, ``GAE`` and Adam; :meth:`update` per rollout, on the envs
+    of :meth:`make_env`. A recipe that changes the reward subclasses it (``recipe=impact``)."""
+
+    #: The reward term logged as ``reward/<key>`` (the mean reward of a rollout's decisions).
+    REWARD_LOG = "r_explore"
 
     def __init__(self, recipe: SemExpRecipe) -> None:
+        self.recipe = recipe
         p, o = recipe.policy, recipe.optim
         self.model = make_actor_value(CHANNELS, p.grid, p.hidden)
         self.policy = self.model.get_policy_operator()
@@ -99,6 +104,10 @@ class Learner:
         self.loss.set_keys(action="goal", sample_log_prob="goal_log_prob")
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=o.lr, eps=o.eps)
         self.o = o
+
+    def make_env(self, cfg: RunConfig, seed: int) -> TransformedEnv:
+        """The training env of the collector (:func:`make_semexp_env`)."""
+        return make_semexp_env(cfg, self.recipe, seed)
 
     def update(self, rollout: TensorDictBase, generator: torch.Generator) -> list[dict[str, float]]:
         """GAE over ``rollout`` (N, T), then ``epochs`` passes of ``minibatches`` ClipPPOLoss steps."""
@@ -138,8 +147,10 @@ def episode_rows(data: TensorDictBase, decisions: int) -> list[dict[str, float]]
     return rows
 
 
-def collect_and_learn(cfg: RunConfig, recipe: SemExpRecipe, out: Path, timings: Timings) -> dict[str, Any]:
-    """PPO until ``recipe.total_frames`` decisions (resuming ``state.pt``); counters, history, the model."""
+def collect_and_learn(cfg: RunConfig, recipe: SemExpRecipe, out: Path, timings: Timings,
+                      learner_cls: type[Learner] = Learner) -> dict[str, Any]:
+    """PPO until ``recipe.total_frames`` decisions (resuming ``state.pt``) with a ``learner_cls`` learner;
+    counters, history, the model."""
     config = {**asdict(cfg), "recipe": asdict(recipe), "out_dir": str(out)}
     fp = fingerprint(config, NON_RESULT_KEYS)
     state_path = out / STATE_FILE
@@ -147,9 +158,9 @@ def collect_and_learn(cfg: RunConfig, recipe: SemExpRecipe, out: Path, timings: 
     counters = saved["counters"] if saved else {"decisions": 0, "updates": 0, "wall_s": 0.0, "done": False}
     history = saved["history"] if saved else []
     torch.manual_seed(cfg.seed)  # network init and the goal samples draw from the global RNG
-    learner = Learner(recipe)
+    learner = learner_cls(recipe)
     generator = torch.Generator().manual_seed(cfg.seed + 1)  # minibatch order
-    logger = make_logger(recipe.logger, out, "semexp", counters["decisions"] if saved else None)
+    logger = make_logger(recipe.logger, out, recipe.name, counters["decisions"] if saved else None)
     if saved:
         learner.load_state_dict(saved["learner"])
         torch.set_rng_state(saved["rng"])
@@ -167,13 +178,13 @@ def collect_and_learn(cfg: RunConfig, recipe: SemExpRecipe, out: Path, timings: 
 
     decisions, updates = counters["decisions"], counters["updates"]
     seed = cfg.seed + decisions
-    collector = Collector(lambda: make_semexp_env(cfg, recipe, seed), learner.policy,
+    collector = Collector(lambda: learner.make_env(cfg, seed), learner.policy,
                           frames_per_batch=recipe.frames_per_batch(cfg.env.num_envs),
                           total_frames=recipe.total_frames - decisions, device=cfg.device)
     collector.set_seed(seed)
     stop = StopAfter(recipe.stop_after)
-    bar = tqdm(total=recipe.total_frames, initial=decisions, desc="semexp: collect + learn", unit="decision",
-               disable=not recipe.progress)
+    bar = tqdm(total=recipe.total_frames, initial=decisions, desc=f"{recipe.name}: collect + learn",
+               unit="decision", disable=not recipe.progress)
     start, wall0, rollouts = time.perf_counter(), counters["wall_s"], 0
     try:
         iterator = iter(collector)
@@ -191,7 +202,7 @@ def collect_and_learn(cfg: RunConfig, recipe: SemExpRecipe, out: Path, timings: 
             with timings("log"):
                 if rollouts % recipe.log_every == 0:
                     values = {f"train/{k}": sum(x[k] for x in losses) / len(losses) for k in losses[0]}
-                    values["reward/r_explore"] = float(data["next", "reward"].mean())
+                    values[f"reward/{learner.REWARD_LOG}"] = float(data["next", "reward"].mean())
                     values["speed/decisions_per_s"] = decisions / max(wall, 1e-9)
                     log_scalars(logger, values, decisions)
                 for row in ended:

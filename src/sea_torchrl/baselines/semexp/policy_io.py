@@ -43,13 +43,14 @@ FORMAT = "sea_torchrl.semexp.policy/1"
 
 
 def save_policy(path: str | Path, model: ActorValueOperator, cfg: SemExpPolicyConfig, local_size: int,
-                seed: int | None = None) -> None:
-    """Write the model's weights with its config, the local map size and the training seed, atomically."""
+                seed: int | None = None, recipe: str = "semexp") -> None:
+    """Write the model's weights with its config, the local map size, the training seed and the recipe
+    that trained it (``semexp`` or ``impact``: the same network), atomically."""
     payload = {
         "format": FORMAT,
         "policy": asdict(cfg),
         "local_size": local_size,
-        "recipe": "semexp",
+        "recipe": recipe,
         "seed": seed,
         "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
     }
@@ -65,10 +66,10 @@ class SemExpPolicy(TensorDictModuleBase):
     """
 
     def __init__(self, model: ActorValueOperator, config: SemExpPolicyConfig, local_size: int,
-                 training_seed: int | None = None) -> None:
+                 training_seed: int | None = None, recipe: str = "semexp") -> None:
         super().__init__()
         self.config, self.local_size = config, local_size
-        self.recipe, self.training_seed = "semexp", training_seed
+        self.recipe, self.training_seed = recipe, training_seed
         self.net = model.get_policy_operator()
         self.in_keys, self.out_keys = ["semexp_maps", "pose"], ["goal"]
 
@@ -83,15 +84,20 @@ class SemExpPolicy(TensorDictModuleBase):
             return self.net(tensordict)
 
 
-def load_policy(path: str | Path, local_size: int, device: str | torch.device = "cpu") -> SemExpPolicy:
-    """The frozen policy saved by :func:`save_policy`, on ``device``.
+def load_policy(path: str | Path, local_size: int, device: str | torch.device = "cpu",
+                recipe: str = "semexp") -> SemExpPolicy:
+    """The frozen policy that ``recipe`` (``semexp`` or ``impact``) saved with :func:`save_policy`, on
+    ``device``.
 
     Raises:
-        ValueError: one line naming the file: missing, unreadable, not a SemExp policy, or trained on another
-            local map size.
+        ValueError: one line naming the file: missing, unreadable, not a policy of ``recipe``, or trained on
+            another local map size.
     """
     path = Path(path)
-    payload = read_policy_file(path, "semexp", "SemExp", FORMAT, local_size)
+    payload = read_policy_file(path, recipe, "SemExp" if recipe == "semexp" else recipe, FORMAT, local_size)
+    trained_by = payload.get("recipe", "semexp")
+    if trained_by != recipe:  # one network, two recipes: the label of the results must be the right one
+        raise ValueError(f"{path} was trained by recipe={trained_by}; evaluate it with policy={trained_by}")
     known = {f.name for f in fields(SemExpPolicyConfig)}
     cfg = SemExpPolicyConfig(**{k: v for k, v in payload["policy"].items() if k in known})
     model = make_actor_value(CHANNELS, cfg.grid, cfg.hidden)
@@ -99,5 +105,5 @@ def load_policy(path: str | Path, local_size: int, device: str | torch.device = 
         model.load_state_dict(payload["model"])
     except RuntimeError as err:
         raise ValueError(f"{path}: the weights do not fit its config ({str(err).splitlines()[0]})") from None
-    policy = SemExpPolicy(model.eval().requires_grad_(False), cfg, local_size, payload.get("seed"))
+    policy = SemExpPolicy(model.eval().requires_grad_(False), cfg, local_size, payload.get("seed"), recipe)
     return policy.to(device)

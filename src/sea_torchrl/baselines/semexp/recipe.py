@@ -83,8 +83,11 @@ class SemExpRecipe:
     policy: SemExpPolicyConfig = field(default_factory=SemExpPolicyConfig)
     optim: PPOConfig = field(default_factory=PPOConfig)
 
+    #: The recipe's name, which ``name`` must be (a subclass, such as ``recipe=impact``, has its own).
+    RECIPE = "semexp"
+
     def __post_init__(self) -> None:
-        check(self.name == "semexp", f"name must be 'semexp'; got {self.name!r}")
+        check(self.name == self.RECIPE, f"name must be {self.RECIPE!r}; got {self.name!r}")
         _ints(self, "total_frames", "rollout", "checkpoint_every", "eval_episodes", "log_every")
         _ints(self, "stop_after", minimum=0)
         check(self.area_coeff > 0, f"area_coeff must be > 0; got {self.area_coeff!r}")

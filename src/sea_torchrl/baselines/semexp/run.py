@@ -15,7 +15,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from sea_torchrl.baselines.semexp.loop import EPISODE_KEYS, collect_and_learn
+from sea_torchrl.baselines.semexp.loop import EPISODE_KEYS, Learner, collect_and_learn
 from sea_torchrl.baselines.semexp.policy_io import save_policy
 from sea_torchrl.baselines.semexp.recipe import SemExpRecipe
 from sea_torchrl.config import RunConfig
@@ -28,16 +28,16 @@ CURVE_FILE = "learning_curve.csv"
 
 
 def evaluate_policy(cfg: RunConfig, recipe: SemExpRecipe, out: Path) -> dict[str, Any]:
-    """``evaluate policy=semexp split=val episodes=<eval_episodes>`` into ``out/eval``; its JSON."""
+    """``evaluate policy=<recipe> split=val episodes=<eval_episodes>`` into ``out/eval``; its JSON."""
     from sea_torchrl.evaluate import EvaluateConfig, result_path
     from sea_torchrl.evaluate import run as evaluate
 
     fields = {k: getattr(cfg, k) for k in RunConfig.__dataclass_fields__}
-    ecfg = EvaluateConfig(**fields, policy="semexp", split="val", episodes=recipe.eval_episodes,
+    ecfg = EvaluateConfig(**fields, policy=recipe.name, split="val", episodes=recipe.eval_episodes,
                           out_dir=str(out / "eval"), checkpoint=str(out / POLICY_FILE))
     ecfg = replace(ecfg, env=replace(ecfg.env, num_envs=min(cfg.env.num_envs, recipe.eval_episodes)))
     evaluate(ecfg)
-    return json.loads(result_path(out / "eval", "semexp", "val").read_text())
+    return json.loads(result_path(out / "eval", recipe.name, "val").read_text())
 
 
 def curve_csv(history: list[dict[str, float]], goal_period: int) -> str:
@@ -58,8 +58,10 @@ def curve_csv(history: list[dict[str, float]], goal_period: int) -> str:
     return buf.getvalue()
 
 
-def run(cfg: RunConfig, recipe: SemExpRecipe, out_dir: str | Path) -> dict[str, Any]:
-    """The whole recipe (module docstring); returns ``metrics.json``'s content.
+def run(cfg: RunConfig, recipe: SemExpRecipe, out_dir: str | Path,
+        learner_cls: type[Learner] = Learner) -> dict[str, Any]:
+    """The whole recipe (module docstring) with a ``learner_cls`` learner (``recipe=impact`` passes its
+    own); returns ``metrics.json``'s content.
 
     Raises:
         TrainingInterrupted: ``recipe.stop_after`` was reached.
@@ -73,8 +75,9 @@ def run(cfg: RunConfig, recipe: SemExpRecipe, out_dir: str | Path) -> dict[str, 
     if done is not None:
         return {**done, "summary": headline(done)}
     timings = Timings()
-    trained = collect_and_learn(cfg, recipe, out, timings)
-    save_policy(out / POLICY_FILE, trained["model"], recipe.policy, cfg.mapping.local_size, cfg.seed)
+    trained = collect_and_learn(cfg, recipe, out, timings, learner_cls)
+    save_policy(out / POLICY_FILE, trained["model"], recipe.policy, cfg.mapping.local_size, cfg.seed,
+                recipe.name)
     write_text(out / CURVE_FILE, curve_csv(trained["history"], cfg.planner.goal_period))
     with timings("evaluate"):
         score = evaluate_policy(cfg, recipe, out)
@@ -87,7 +90,7 @@ def run(cfg: RunConfig, recipe: SemExpRecipe, out_dir: str | Path) -> dict[str, 
         "updates": trained["updates"],
         "wall_s": round(trained["wall_s"], 1),
         "decisions_per_s": round(trained["decisions"] / max(trained["wall_s"], 1e-9), 3),
-        "semexp": {m: score[m]["mean"] for m in metrics},
+        recipe.name: {m: score[m]["mean"] for m in metrics},
         "episodes": {"train": len(trained["history"]), "eval": recipe.eval_episodes},
         "history_last": trained["history"][-8:],
         "timings": timings.summary(),
@@ -99,4 +102,5 @@ def run(cfg: RunConfig, recipe: SemExpRecipe, out_dir: str | Path) -> dict[str, 
 
 def headline(result: dict[str, Any]) -> dict[str, Any]:
     """The numbers ``train`` prints at the end."""
-    return {k: result[k] for k in ("decisions", "env_steps", "updates", "wall_s", "semexp") if k in result}
+    keys = ("decisions", "env_steps", "updates", "wall_s", result.get("recipe", "semexp"))
+    return {k: result[k] for k in keys if k in result}
