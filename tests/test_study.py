@@ -55,6 +55,20 @@ def test_the_rerun_resumes_and_finishes_every_run_with_its_small_outputs(study, 
     assert (tmp / "results/smoke/compare/compare.md").is_file() and "random" in result["compare"]
 
 
+def test_the_learning_curve_figure_is_written_once_the_runs_are_done(study):
+    tmp, _, _, result = study
+    assert result["curves"] == tmp / "results/smoke/learning_curves.png"
+    assert result["curves"].read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_learning_curve_bins_episodes_by_env_steps_and_carries_the_last_value():
+    from sea_torchrl.study.curves import binned_curve
+
+    # bins of 50 env-steps over 200: (0, 50] holds 20 and 50, (50, 100] nothing, (100, 150] 120, then none
+    assert binned_curve([20, 50, 120], [1.0, 2.0, 6.0], budget=200, bins=4) == [1.5, 1.5, 6.0, 6.0]
+    assert binned_curve([150], [4.0], budget=200, bins=4) == [4.0, 4.0, 4.0, 4.0]  # leading bins: the first
+
+
 def test_a_done_plan_rerun_skips_every_run(study):
     tmp, *_ = study
     again = run_plan(smoke(tmp))

@@ -192,7 +192,8 @@ def compare_plan(s: Settings) -> str | None:
 
 
 def run_plan(s: Settings) -> dict[str, Any]:
-    """Every run not done, in order, then compare; what was skipped, run and compared."""
+    """Every run not done, in order, then compare and the learning-curve figure (:mod:`.curves`); what was
+    skipped, run and compared, and the figure's path."""
     skipped, ran = [], []
     for method, run in s.runs():
         state = s.state(method, run)
@@ -207,4 +208,7 @@ def run_plan(s: Settings) -> dict[str, Any]:
         run_one(s, method, run)
         ran.append(f"{run.method}/seed{run.seed}")
     table = compare_plan(s)
-    return {"skipped": skipped, "ran": ran, "compare": table}
+    from sea_torchrl.study.curves import plot_learning_curves  # matplotlib: only once runs are done
+
+    figure = plot_learning_curves(s)
+    return {"skipped": skipped, "ran": ran, "compare": table, "curves": figure}
