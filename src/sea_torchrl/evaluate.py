@@ -63,7 +63,8 @@ class PredictionConfig:
 
     min_distance: float = 2.5  # geodesic; nearer candidates only when no other is valid (as frontiers')
     cost_floor: float = 1.0  # the least path cost a gain is divided by
-    uncertainty_weight: float = 1.0  # a in [0, 1]: cell worth (1 - a) + a (1 - m_conf); 1 = MapEx
+    # a in [0, 1]: cell worth (1 - a) + a (1 - m_conf); 1 = MapEx's gain; 0.5 chosen on val (explorers.md)
+    uncertainty_weight: float = 0.5
     semantic_weight: float = 1.0  # gain=semantic: object-class cells count 1 + this
     block_size: float = 0.6  # candidate block side: one frontier viewpoint and one reachable cell each
     coarsen: int = 4  # the gain's grid is this many times coarser than the map (0.15 m cells)
