@@ -29,6 +29,7 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import ClosedLoopMultiAction, TransformedEnv
 
 from sea_torchrl.baselines.impact.dynamics import ImpactDynamics, depth_frames
+from sea_torchrl.baselines.semexp.observation import IncreaseReward
 from sea_torchrl.transforms.base import EnvTransform, selected
 from sea_torchrl.transforms.semantic_mapping import SemanticMapping
 
@@ -147,48 +148,23 @@ class ImpactTracker(EnvTransform):
         return observation_spec
 
 
-@dataclass
-class _Last:
-    """Per-env state of :class:`ImpactReward`: (N,) float32 ``impact_total`` at the last decision."""
-
-    total: torch.Tensor
-
-
-class ImpactReward(EnvTransform):
+class ImpactReward(IncreaseReward):
     """Replaces ``reward`` with ``coeff`` times the period's increase of ``impact_total``.
 
     Card: in key ``impact_total`` (N, 1) (from :class:`ImpactTracker`); writes ``reward`` (N, 1) float32
-    (overwriting the env's) and ``r_impact`` (N, 1), the same value. State: each env's total at its last
-    decision. Append it after ``ClosedLoopMultiAction``: a step is then a goal period.
+    (overwriting the env's) and ``r_impact`` (N, 1), the same value (the semexp baseline's
+    :class:`~sea_torchrl.baselines.semexp.observation.IncreaseReward`). Append it after
+    ``ClosedLoopMultiAction``: a step is then a goal period.
 
     Args:
         coeff: reward units per unit of impact.
     """
 
     def __init__(self, coeff: float) -> None:
-        super().__init__(in_keys=["impact_total"], out_keys=["reward", "r_impact"])
-        self.coeff = coeff
+        super().__init__(coeff, "r_impact", in_keys=["impact_total"])
 
-    def _allocate(self, tensordict_reset: TensorDictBase) -> _Last:
-        return _Last(torch.zeros(tensordict_reset.batch_size[0], device=tensordict_reset.device))
-
-    def _write_reset(self, state: _Last, tensordict_reset: TensorDictBase, envs) -> None:
-        rows = selected(envs)
-        state.total[rows] = tensordict_reset["impact_total"][rows, 0].to(state.total.device)
-        tensordict_reset.set("r_impact", torch.zeros(tensordict_reset.batch_size[0], 1,
-                                                     device=tensordict_reset.device))
-
-    def _write_step(self, state: _Last, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
-        total = next_tensordict["impact_total"][:, 0].to(state.total.device)
-        reward = (self.coeff * (total - state.total))[:, None]
-        state.total.copy_(total)
-        next_tensordict.set("reward", reward.to(next_tensordict.device))
-        next_tensordict.set("r_impact", reward.to(next_tensordict.device))
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        observation_spec["r_impact"] = Unbounded(shape=(*observation_spec.shape, 1), dtype=torch.float32,
-                                                 device=observation_spec.device)
-        return observation_spec
+    def _totals(self, td: TensorDictBase) -> torch.Tensor:
+        return td["impact_total"][:, 0].double()
 
 
 def add_impact_reward(env: TransformedEnv, dynamics: ImpactDynamics, store: TransitionStore | None,

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from torch.nn import functional as F
-from torchrl.data import Bounded, Composite
+from torchrl.data import Bounded, Composite, Unbounded
 
 from sea_torchrl.categories import NUM_CLASSES
 from sea_torchrl.mapping.crops import crop_at
@@ -167,52 +167,74 @@ def explored_area_reward(before: torch.Tensor, after: torch.Tensor, coeff: float
 
 
 @dataclass
-class _Area:
-    """Per-env state of :class:`ExploredAreaReward`: (N,) float64, the explored area at the last step, m^2."""
+class _Total:
+    """Per-env state of an :class:`IncreaseReward`: (N,) float64, the running total at the last decision."""
 
-    area: torch.Tensor
+    total: torch.Tensor
 
 
-class ExploredAreaReward(EnvTransform):
+class IncreaseReward(EnvTransform):
+    """Replaces ``reward`` with ``coeff`` times the goal period's increase of a per-env running total
+    (:meth:`_totals`, (N,) float64): SemExp's explored area (:class:`ExploredAreaReward`), the impact
+    baseline's summed impact.
+
+    Card: writes ``reward`` (N, 1) float32 (overwriting the env's) and ``term`` (N, 1), the same value. State:
+    each env's total at its last decision. Append it after ``ClosedLoopMultiAction`` (and after the env's own
+    reward): a step is then a goal period.
+
+    Args:
+        coeff: reward units per unit of the total.
+        term: the key the reward is also written under (``r_explore``, ``r_impact``).
+        in_keys: the keys :meth:`_totals` reads.
+    """
+
+    def __init__(self, coeff: float, term: str, in_keys: list[str] | None = None) -> None:
+        super().__init__(in_keys=in_keys or [], out_keys=["reward", term])
+        self.coeff, self.term = coeff, term
+
+    def _totals(self, td: TensorDictBase) -> torch.Tensor:
+        """(N,) float64 each env's running total after the step (or at the reset) of ``td``."""
+        raise NotImplementedError
+
+    def _allocate(self, tensordict_reset: TensorDictBase) -> _Total:
+        return _Total(torch.zeros(tensordict_reset.batch_size[0], dtype=torch.float64))
+
+    def _write_reset(self, state: _Total, tensordict_reset: TensorDictBase, envs) -> None:
+        state.total[selected(envs)] = self._totals(tensordict_reset)[selected(envs)].to(state.total.device)
+        tensordict_reset.set(self.term, torch.zeros(tensordict_reset.batch_size[0], 1,
+                                                    device=tensordict_reset.device))
+
+    def _write_step(self, state: _Total, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
+        total = self._totals(next_tensordict).to(state.total.device)
+        reward = explored_area_reward(state.total, total, self.coeff)
+        state.total.copy_(total)
+        next_tensordict.set("reward", reward.to(next_tensordict.device))
+        next_tensordict.set(self.term, reward.to(next_tensordict.device))
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        observation_spec[self.term] = Unbounded(shape=(*observation_spec.shape, 1), dtype=torch.float32,
+                                                device=observation_spec.device)
+        return observation_spec
+
+
+class ExploredAreaReward(IncreaseReward):
     """Replaces ``reward`` with SemExp's: the increase of the full map's explored area, m^2, times ``coeff``.
 
     Card: reads the full ``explored`` map through :attr:`maps`; writes ``reward`` (N, 1) float32 (overwriting
-    the env's) and ``r_explore`` (N, 1), the same value. State: each env's explored area after its last step.
-    Append it after ``ClosedLoopMultiAction`` (and after the env's own reward): a step is then a goal period.
+    the env's) and ``r_explore`` (N, 1), the same value (:class:`IncreaseReward`). State: each env's explored
+    area after its last step.
 
     Args:
         coeff: reward units per m^2 (SemExp's ``intrinsic_rew_coeff``: 0.02).
     """
 
     def __init__(self, coeff: float) -> None:
-        super().__init__(in_keys=[], out_keys=["reward", "r_explore"])
-        self.coeff = coeff
+        super().__init__(coeff, "r_explore")
 
-    def _areas(self) -> torch.Tensor:
+    def _totals(self, td: TensorDictBase) -> torch.Tensor:
         maps = self.maps
         if maps is None or maps.explored is None:
             raise RuntimeError(
                 "ExploredAreaReward needs a SemanticMapping before it in the same TransformedEnv"
             )
         return maps.explored.sum((1, 2)).double() * maps.resolution**2
-
-    def _allocate(self, tensordict_reset: TensorDictBase) -> _Area:
-        return _Area(torch.zeros(tensordict_reset.batch_size[0], dtype=torch.float64))
-
-    def _write_reset(self, state: _Area, tensordict_reset: TensorDictBase, envs) -> None:
-        state.area[selected(envs)] = self._areas()[selected(envs)].to(state.area.device)
-        tensordict_reset.set("r_explore", torch.zeros(tensordict_reset.batch_size[0], 1))
-
-    def _write_step(self, state: _Area, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
-        area = self._areas().to(state.area.device)
-        reward = explored_area_reward(state.area, area, self.coeff)
-        state.area.copy_(area)
-        next_tensordict.set("reward", reward.to(next_tensordict.device))
-        next_tensordict.set("r_explore", reward.to(next_tensordict.device))
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        from torchrl.data import Unbounded
-
-        observation_spec["r_explore"] = Unbounded(shape=(*observation_spec.shape, 1), dtype=torch.float32,
-                                                  device=observation_spec.device)
-        return observation_spec
