@@ -175,8 +175,10 @@ def test_mismatched_files_are_refused_naming_them(tmp_path):
     with pytest.raises(ValueError, match=r"world\.json and .*base\.json differ at config keys "
                                          r"\['env\.num_scenes'\]"):
         _compare(tmp_path, base, [other_world])
-    # Another policy, its checkpoint, seed and output folder: the same world, compared.
-    fine = _doc("sac", [1.0] * 5, [1.0] * 5, seed=3, checkpoint="p.pt", out_dir="x")
+    # Another policy, its checkpoint, seed, output folder and explorer settings (a nested node): the same
+    # world, compared.
+    fine = _doc("sac", [1.0] * 5, [1.0] * 5, seed=3, checkpoint="p.pt", out_dir="x",
+                prediction={"uncertainty_weight": 0.5, "views": 4})
     _compare(tmp_path, base, [_write(tmp_path, "fine", fine)])
     fine["episode_scenes"][2] = 7
     with pytest.raises(ValueError, match=r"moved\.json and .*base\.json put episodes \['val-0001'\] in "):

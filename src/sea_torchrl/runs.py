@@ -115,11 +115,17 @@ def flatten_config(config: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def fingerprint(config: dict[str, Any], ignore: Iterable[str] = ()) -> str:
-    """JSON of the flattened config without :data:`RUN_LOCATION_KEYS` and ``ignore``: equal fingerprints,
-    equal results."""
+    """JSON of the flattened config without :data:`RUN_LOCATION_KEYS` and ``ignore`` (a key there also drops
+    every key under it: ``prediction`` drops ``prediction.views``): equal fingerprints, equal results.
+
+    Examples:
+        >>> fingerprint({"seed": 0, "prediction": {"views": 8}}, ignore=("prediction",))
+        '{"seed": 0}'
+    """
     skip = set(RUN_LOCATION_KEYS) | set(ignore)
     flat = flatten_config(config)
-    return json.dumps({k: v for k, v in flat.items() if k not in skip}, sort_keys=True, default=str)
+    kept = {k: v for k, v in flat.items() if not any(k == s or k.startswith(s + ".") for s in skip)}
+    return json.dumps(kept, sort_keys=True, default=str)
 
 
 def config_diff(saved: str, now: str) -> list[str]:
