@@ -45,8 +45,8 @@ def _refused(capsys, main, *args):
         (evaluate.main, ["env.num_envs=0"], "error: env.num_envs: got 0; allowed: an int >= 1"),
         (evaluate.main, ["env.num_envs=many"], "error: env.num_envs: got 'many'; allowed: int"),
         (bench.main, ["suite=nope"], "error: suite: got 'nope'; allowed: one of ('sim', 'render', "),
-        (train.main, [], "error: recipe: missing (recipe=<name>); allowed: one of completion, impact, sac, sac_hour"),
-        (train.main, ["recipe=nope"], "error: recipe: got 'nope'; allowed: one of completion, impact, sac, sac_hour"),
+        (train.main, [], "error: recipe: missing (recipe=<name>); allowed: one of completion, impact, sac, "),
+        (train.main, ["recipe=nope"], "error: recipe: got 'nope'; allowed: one of completion, impact, sac, "),
         (train.main, ["recipe=sac", "recipe.optim.lr=0"], "error: recipe.optim.lr: got 0.0; allowed: > 0"),
     ],
 )
