@@ -100,6 +100,20 @@ def test_v2_checkpoint_round_trip_and_fuse_flag(tmp_path):
         save_completion_checkpoint(tmp_path / "bad.pt", net, TrunkConfidence(_net(1)), {})
 
 
+def test_recipe_model_init_starts_the_nets_from_a_checkpoint_of_their_preset(tmp_path):
+    from sea_torchrl.completion.trainer import start_from
+
+    saved = _net(3)
+    path = save_completion_checkpoint(tmp_path / "v2.pt", saved, TrunkConfidence(saved), {})
+    fresh = CompletionNetV2(SMALL)
+    start_from(str(path), fresh, TrunkConfidence(fresh), "small")
+    assert all(torch.equal(a, b) for a, b in zip(fresh.state_dict().values(), saved.state_dict().values(),
+                                                 strict=True))
+    other = CompletionNetV2(UNetSpec(embed=4, widths=(4, 8, 16), dilations=(2,), conf_width=4))
+    with pytest.raises(ValueError, match=r"recipe.model.init: .*v2.pt does not hold nets of preset 'wider'"):
+        start_from(str(path), other, TrunkConfidence(other), "wider")
+
+
 def test_shipped_v1_checkpoint_still_loads():
     from sea_torchrl.models.resnet_fcn import CompletionNet, ConfidenceNet
 

@@ -90,10 +90,14 @@ class ModelConfig:
     # unet8 / unet8_wide: v2, one trunk with features at M/8 and a confidence head; default / sscnav: v1 pair
     preset: str = "unet8"
     with_proj: bool = True  # v1: the confidence net also reads the one-hot m_proj (SSCNav's 82 channels)
+    # a completion checkpoint (.pt) of this preset whose weights start both nets, to fine-tune (with
+    # recipe.optim.completion_epochs=0 only the confidence learns); "" = fresh nets from the seed
+    init: str = ""
 
     def __post_init__(self) -> None:
         check(self.preset in ALL_PRESETS, f"preset must be one of {ALL_PRESETS}; got {self.preset!r}")
         check(isinstance(self.with_proj, bool), f"with_proj must be true or false; got {self.with_proj!r}")
+        check(isinstance(self.init, str), f"init must be a checkpoint path or ''; got {self.init!r}")
 
 
 @dataclass
@@ -352,6 +356,29 @@ def make_nets(
     return completion.to(device), confidence.to(device)
 
 
+def start_from(path: str, completion: torch.nn.Module, confidence: torch.nn.Module, preset: str) -> None:
+    """Load the weights of the completion checkpoint at ``path`` into the recipe's fresh nets (in place).
+
+    Raises:
+        ValueError: one line naming the file: unreadable (the loader's message), or its nets are not those
+            of ``preset`` (another architecture or size).
+    """
+    from sea_torchrl.models.checkpoint import load_completion_checkpoint
+
+    saved_completion, saved_confidence, _ = load_completion_checkpoint(path, fuse=False)
+    pairs = [(completion, saved_completion)]
+    if not getattr(confidence, "shares_trunk", False):  # a v2 trunk holds its confidence head
+        pairs.append((confidence, saved_confidence))
+    for net, saved in pairs:
+        try:
+            if type(net) is not type(saved):
+                raise RuntimeError(f"a {type(saved).__name__}, not a {type(net).__name__}")
+            net.load_state_dict(saved.state_dict())
+        except RuntimeError as err:
+            raise ValueError(f"recipe.model.init: {path} does not hold nets of preset {preset!r} "
+                             f"({str(err).splitlines()[0]})") from None
+
+
 def trainable(
     completion: torch.nn.Module, confidence: torch.nn.Module, phase: str
 ) -> list[torch.nn.Parameter]:
@@ -552,6 +579,8 @@ def run(cfg: RunConfig, recipe: CompletionRecipe, out_dir: str | Path) -> dict[s
         train_meta = {**train_meta, "pairs": train.batch_size[0], "shards": parts}
     val, val_meta = load_pairs(val_path)
     completion, confidence = make_nets(r.model, cfg.seed, cfg.device)
+    if r.model.init:
+        start_from(r.model.init, completion, confidence, r.model.preset)
     nets = {"completion": completion, "confidence": confidence}
     optimizers = {
         "completion": torch.optim.Adam(
