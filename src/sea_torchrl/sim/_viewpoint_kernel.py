@@ -261,9 +261,9 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
 
     A thread takes whole frames. Per frame: the blob field's grid nodes, and where the field is persistent
     the world patch of every pixel, each patch hashed once (:func:`_world_patches`). Then per row, in
-    branch-free loops the compiler vectorises: the range and incidence
-    (:func:`~sea_torchrl.camera_kernel.view_geometry_row`), the misread threshold and field, the
-    pixels' words; scalar only the wrong class of a misread pixel. Last the bleed and the missing pixels.
+    branch-free loops: the range and incidence (:func:`~sea_torchrl.camera_kernel.view_geometry_row`),
+    the misread threshold and field, every pixel's wrong class then a select, the pixels' words (the
+    compiler vectorises all but the 64-bit hashes). Last the bleed and the missing pixels.
     """
     # Unpacked first: numba 0.68 drops stores into a tuple's array field (a.x[i] = v) inside prange.
     (depths, semantic, keys, slope_col, slope_row, ray, col_first, col_before, col_after, col_nearest,
@@ -324,15 +324,12 @@ def _noisy_frames(a, s):  # pragma: no cover - compiled; tested against the torc
                     field[c] = along[i0, c] * wb + along[i1, c] * wa
                     threshold[c] = ((distance[c] - near_m) * slope_range + z_near) + (
                         (one - cos[c]) * slope_oblique)
-                if persistent:
-                    for c in range(w):
-                        patch_normal = world_normal[world_cell[base + c]]
-                        field[c] = patch_normal * world_weight + field[c] * frame_weight
-                if persistent:  # each pixel's class draw: its world patch's, or its nearest node's
+                if persistent:  # the world patch's normal mixed in, and its class draw
                     for c in range(w):
                         entry = world_cell[base + c]
+                        field[c] = world_normal[entry] * world_weight + field[c] * frame_weight
                         row_pick[c], row_look[c] = world_pick[entry], world_look[entry]
-                else:
+                else:  # the class draw of each pixel's nearest node
                     for c in range(w):
                         j = col_nearest[c]
                         row_pick[c], row_look[c] = node_pick[node_row, j], node_look[node_row, j]

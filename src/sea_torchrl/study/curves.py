@@ -19,12 +19,16 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
 
 from sea_torchrl.atomic import atomic_write
 from sea_torchrl.curves_plot import mean_band
 from sea_torchrl.study.folders import CURVE_FILE, read_json
+
+if TYPE_CHECKING:
+    from sea_torchrl.study.execute import Settings
 
 #: The figure's file in ``results/<plan>/``.
 FIGURE = "learning_curves.png"
@@ -55,9 +59,9 @@ def read_curve(path: Path) -> tuple[list[int], list[float]]:
     return [int(r["env_steps"]) for r in rows], [float(r["covp"]) for r in rows]
 
 
-def plot_learning_curves(settings, bins: int = 20) -> Path | None:
-    """Write ``results/<plan>/learning_curves.png`` from the done runs of a plan's ``settings``
-    (:class:`~sea_torchrl.study.execute.Settings`); its path, or None when no trained run has a curve yet."""
+def plot_learning_curves(settings: Settings, bins: int = 20) -> Path | None:
+    """Write ``results/<plan>/learning_curves.png`` from the done runs of a plan's ``settings``; its path, or
+    None when no trained run has a curve yet."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -28,6 +28,7 @@ from typing import Any
 from sea_torchrl.cli import compose_config, config_module
 from sea_torchrl.config import to_config
 from sea_torchrl.runs import write_json, write_text
+from sea_torchrl.study.curves import plot_learning_curves
 from sea_torchrl.study.folders import CURVE_FILE, Lock, RunSpec, expected_files, read_json, run_state
 from sea_torchrl.study.plans import Method, Plan
 
@@ -208,7 +209,5 @@ def run_plan(s: Settings) -> dict[str, Any]:
         run_one(s, method, run)
         ran.append(f"{run.method}/seed{run.seed}")
     table = compare_plan(s)
-    from sea_torchrl.study.curves import plot_learning_curves  # matplotlib: only once runs are done
-
     figure = plot_learning_curves(s)
     return {"skipped": skipped, "ran": ran, "compare": table, "curves": figure}

@@ -155,11 +155,12 @@ class SemExpMaps(EnvTransform):
         return observation_spec
 
 
-def explored_area_reward(before: torch.Tensor, after: torch.Tensor, coeff: float) -> torch.Tensor:
-    """SemExp's exploration reward: ``coeff * (after - before)``, areas (N,) float64 m^2 -> (N, 1) float32.
+def increase_reward(before: torch.Tensor, after: torch.Tensor, coeff: float) -> torch.Tensor:
+    """The reward of an increase: ``coeff * (after - before)``, running totals (N,) float64 (SemExp's: the
+    explored area, m^2) -> (N, 1) float32.
 
     Examples:
-        >>> explored_area_reward(torch.tensor([1.0, 4.0]), torch.tensor([3.5, 4.0]), coeff=0.02)
+        >>> increase_reward(torch.tensor([1.0, 4.0]), torch.tensor([3.5, 4.0]), coeff=0.02)
         tensor([[0.0500],
                 [0.0000]])
     """
@@ -206,7 +207,7 @@ class IncreaseReward(EnvTransform):
 
     def _write_step(self, state: _Total, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> None:
         total = self._totals(next_tensordict).to(state.total.device)
-        reward = explored_area_reward(state.total, total, self.coeff)
+        reward = increase_reward(state.total, total, self.coeff)
         state.total.copy_(total)
         next_tensordict.set("reward", reward.to(next_tensordict.device))
         next_tensordict.set(self.term, reward.to(next_tensordict.device))
