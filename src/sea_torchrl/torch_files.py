@@ -24,6 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torch import nn
+
+from sea_torchrl.atomic import atomic_write
 
 
 def unreadable_reason(err: BaseException) -> str:
@@ -74,3 +77,19 @@ def read_policy_file(path: str | Path, recipe: str, label: str, file_format: str
             f"run's mapping.local_size is {local_size}"
         )
     return payload
+
+
+def write_policy_file(path: str | Path, file_format: str, policy: dict[str, Any], local_size: int,
+                      recipe: str, seed: int | None, weights: str, module: nn.Module) -> None:
+    """Write the frozen policy file :func:`read_policy_file` reads, atomically: ``file_format``, the policy
+    config ``policy``, the local map size, the ``recipe`` that trained it, its training ``seed`` and the
+    CPU weights of ``module`` under the key ``weights``."""
+    payload = {
+        "format": file_format,
+        "policy": policy,
+        "local_size": local_size,
+        "recipe": recipe,
+        "seed": seed,
+        weights: {k: v.detach().cpu().clone() for k, v in module.state_dict().items()},
+    }
+    atomic_write(path, lambda f: torch.save(payload, f))

@@ -31,11 +31,10 @@ from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ProbabilisticActor
 
-from sea_torchrl.atomic import atomic_write
 from sea_torchrl.sac.features import PolicyFeatures, map_channels
 from sea_torchrl.sac.networks import make_actor_critic
 from sea_torchrl.sac.recipe import PolicyConfig
-from sea_torchrl.torch_files import read_policy_file
+from sea_torchrl.torch_files import read_policy_file, write_policy_file
 
 #: Format tag of ``policy.pt``.
 FORMAT = "sea_torchrl.sac.policy/1"
@@ -54,15 +53,7 @@ def make_policy_modules(cfg: PolicyConfig, local_size: int) -> tuple[PolicyFeatu
 def save_policy(path: str | Path, actor: ProbabilisticActor, cfg: PolicyConfig, local_size: int,
                 recipe: str = "sac", seed: int | None = None) -> None:
     """Write the actor's weights with its config, the recipe's name and the training seed, atomically."""
-    payload = {
-        "format": FORMAT,
-        "policy": asdict(cfg),
-        "local_size": local_size,
-        "recipe": recipe,
-        "seed": seed,
-        "actor": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
-    }
-    atomic_write(path, lambda f: torch.save(payload, f))
+    write_policy_file(path, FORMAT, asdict(cfg), local_size, recipe, seed, "actor", actor)
 
 
 class GoalPolicy(TensorDictModuleBase):

@@ -32,11 +32,10 @@ from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import ActorValueOperator
 
-from sea_torchrl.atomic import atomic_write
 from sea_torchrl.baselines.semexp.networks import make_actor_value
 from sea_torchrl.baselines.semexp.observation import CHANNELS, SemExpMaps
 from sea_torchrl.baselines.semexp.recipe import SemExpPolicyConfig
-from sea_torchrl.torch_files import read_policy_file
+from sea_torchrl.torch_files import read_policy_file, write_policy_file
 
 #: Format tag of ``policy.pt``.
 FORMAT = "sea_torchrl.semexp.policy/1"
@@ -46,15 +45,7 @@ def save_policy(path: str | Path, model: ActorValueOperator, cfg: SemExpPolicyCo
                 seed: int | None = None, recipe: str = "semexp") -> None:
     """Write the model's weights with its config, the local map size, the training seed and the recipe
     that trained it (``semexp`` or ``impact``: the same network), atomically."""
-    payload = {
-        "format": FORMAT,
-        "policy": asdict(cfg),
-        "local_size": local_size,
-        "recipe": recipe,
-        "seed": seed,
-        "model": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-    }
-    atomic_write(path, lambda f: torch.save(payload, f))
+    write_policy_file(path, FORMAT, asdict(cfg), local_size, recipe, seed, "model", model)
 
 
 class SemExpPolicy(TensorDictModuleBase):
